@@ -1,0 +1,87 @@
+"""Timing and peak-memory helpers shared by the benchmarks."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+
+def _rss_bytes() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+class PeakMemory:
+    """Peak memory above the starting point while the block runs: CUDA allocator peak on a GPU, resident set
+    size sampled every 2 ms on the CPU (PyTorch's CPU allocator keeps no peak counter)."""
+
+    def __init__(self, device: torch.device) -> None:
+        self.device = device
+        self.peak = 0
+
+    def __enter__(self) -> PeakMemory:
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+            torch.cuda.reset_peak_memory_stats(self.device)
+            self._base = torch.cuda.memory_allocated(self.device)
+        else:
+            self._base = _rss_bytes()
+            self._stop = threading.Event()
+            self._max = self._base
+
+            def sample() -> None:
+                while not self._stop.is_set():
+                    self._max = max(self._max, _rss_bytes())
+                    time.sleep(0.002)
+
+            self._thread = threading.Thread(target=sample, daemon=True)
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+            self.peak = torch.cuda.max_memory_allocated(self.device) - self._base
+        else:
+            self._stop.set()
+            self._thread.join()
+            self.peak = max(self._max, _rss_bytes()) - self._base
+
+
+@dataclass
+class Measurement:
+    seconds: float  # median seconds per call
+    peak_mb: float
+
+
+def measure(fn: Callable[[], object], device: torch.device, repeats: int = 3, warmup: int = 1) -> Measurement:
+    """Median wall time of ``fn`` over ``repeats`` calls after ``warmup``, and the peak memory of one call."""
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda *_: None)
+    for _ in range(warmup):
+        fn()
+    sync(device)
+    with PeakMemory(device) as mem:
+        fn()
+        sync(device)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        sync(device)
+        times.append(time.perf_counter() - start)
+    times.sort()
+    return Measurement(times[len(times) // 2], mem.peak / 2**20)
+
+
+def print_table(headers: list[str], rows: list[list[str]]) -> None:
+    """A GitHub-markdown table on stdout."""
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
+    print("| " + " | ".join(h.ljust(w) for h, w in zip(headers, widths)) + " |")
+    print("|" + "|".join("-" * (w + 2) for w in widths) + "|")
+    for r in rows:
+        print("| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |")

@@ -1,0 +1,15 @@
+"""Networks and keypoint detection."""
+
+from .dkd import DetectedKeypoints, detect_keypoints, sample_descriptors, sample_map, simple_nms
+from .hykey_net import HyKeyNet
+from .masking import intensity_mask
+
+__all__ = [
+    "DetectedKeypoints",
+    "HyKeyNet",
+    "detect_keypoints",
+    "intensity_mask",
+    "sample_descriptors",
+    "sample_map",
+    "simple_nms",
+]

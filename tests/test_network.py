@@ -1,0 +1,122 @@
+"""HyKeyNet: the paper's layers, shapes, masking, and the fast path equal to the plain one."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from hykey_lit import HyKeyNet
+from hykey_lit.models import intensity_mask
+
+
+def count_trainable(module: torch.nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+def test_paper_parameter_count() -> None:
+    net = HyKeyNet()
+    assert count_trainable(net) == 1_266_465
+    # SPEC Part B 3: per-part counts and the BN running-stat buffers
+    assert [count_trainable(s) for s in net.stages] == [28_704, 166_272, 664_320]
+    head = sum(count_trainable(m) for m in (net.head_conv, net.head_bn, net.out_conv))
+    assert head == 407_169
+    buffers = sum(b.numel() for n, b in net.named_buffers() if "running" in n)
+    assert buffers == 1_152
+
+
+@pytest.mark.parametrize("size", [(272, 512), (100, 130), (64, 64)])
+def test_output_shapes_and_mask(size: tuple[int, int]) -> None:
+    net = HyKeyNet(channels=(8, 16, 32), dim=32).eval()
+    h, w = size
+    x = torch.rand(2, 16, h, w) * 0.5 + 0.2
+    x[0, :, : h // 4] = 0.0  # dark: outside the field stop
+    x[1, :, :, : w // 5] = 1.0  # saturated glare
+    with torch.no_grad():
+        out = net(x)
+    assert out["scores"].shape == (2, 1, h, w)
+    assert out["descriptors"].shape == (2, 32, h, w)
+    valid = out["valid"]
+    assert torch.equal(valid, intensity_mask(x))
+    assert not valid[0, :, : h // 4].any() and not valid[1, :, :, : w // 5].any()
+    assert torch.all(out["scores"][~valid.expand_as(out["scores"])] == 0)
+    assert torch.all(out["descriptors"].norm(dim=1)[~valid[:, 0]] == 0)
+    norms = out["descriptors"].norm(dim=1)[valid[:, 0]]
+    assert torch.allclose(norms, torch.ones_like(norms), atol=1e-5)
+    assert out["scores"].min() >= 0 and out["scores"].max() <= 1
+
+
+def test_intensity_mask_bounds_are_inclusive() -> None:
+    x = torch.tensor([0.0, 0.01, 0.5, 0.95, 0.96]).view(1, 1, 1, 5).expand(1, 16, 1, 5)
+    assert intensity_mask(x).view(-1).tolist() == [False, True, True, True, False]
+
+
+def test_fast_path_equals_plain_in_eval() -> None:
+    net = HyKeyNet().eval()
+    x = torch.rand(1, 16, 100, 130)
+    with torch.no_grad():
+        fast = net(x)
+        net.implementation = "plain"
+        plain = net(x)
+    assert (fast["scores"] - plain["scores"]).abs().max() < 1e-4
+    assert (fast["descriptors"] - plain["descriptors"]).abs().max() < 1e-4
+
+
+def test_fast_path_equals_plain_in_training_float64() -> None:
+    # Batch statistics amplify float32 rounding at initialisation; in float64 the two paths are one function.
+    torch.manual_seed(1)
+    fast_net = HyKeyNet(channels=(8, 16, 32), dim=16).double().train()
+    plain_net = HyKeyNet(channels=(8, 16, 32), dim=16, implementation="plain").double().train()
+    plain_net.load_state_dict(fast_net.state_dict())
+    x = torch.rand(2, 16, 70, 90, dtype=torch.float64)
+    fast, plain = fast_net(x), plain_net(x)
+    assert (fast["scores"] - plain["scores"]).abs().max() < 1e-9
+    fast["scores"].sum().backward()
+    plain["scores"].sum().backward()
+    for (name, a), b in zip(fast_net.named_parameters(), plain_net.parameters()):
+        assert torch.allclose(a.grad, b.grad, rtol=1e-6, atol=1e-9), name
+    # the running statistics move identically too
+    for (name, a), b in zip(fast_net.named_buffers(), plain_net.buffers()):
+        assert torch.allclose(a.double(), b.double()), name
+
+
+@pytest.mark.parametrize("bands", [1, 3, 8])
+def test_other_band_counts(bands: int) -> None:
+    net = HyKeyNet(bands=bands, channels=(4, 8, 8), dim=8).eval()
+    with torch.no_grad():
+        out = net(torch.rand(1, bands, 40, 48))
+        net.implementation = "plain"
+        plain = net(torch.rand(1, bands, 40, 48))
+    assert out["scores"].shape == (1, 1, 40, 48) and plain["scores"].shape == (1, 1, 40, 48)
+
+
+@pytest.mark.parametrize("shape", [(16, 32, 32), (1, 8, 32, 32), (1, 16, 32, 32, 1), (1, 16, 0, 32)])
+def test_wrong_input_shape_is_a_clear_error(shape: tuple[int, ...]) -> None:
+    net = HyKeyNet(channels=(4, 8, 8), dim=8)
+    with pytest.raises(ValueError, match="HyKeyNet"):
+        net(torch.rand(*shape))
+
+
+def test_deterministic_with_seed() -> None:
+    def build_and_run() -> torch.Tensor:
+        torch.manual_seed(123)
+        net = HyKeyNet(channels=(8, 16, 32), dim=16).eval()
+        with torch.no_grad():
+            return net(torch.rand(1, 16, 48, 64))["scores"]
+
+    assert torch.equal(build_and_run(), build_and_run())
+
+
+def test_detect_interface() -> None:
+    net = HyKeyNet(channels=(8, 16, 32), dim=16).eval()
+    x = torch.rand(2, 16, 64, 96) * 0.6 + 0.2
+    with torch.no_grad():
+        found = net.detect(x, top_k=50)
+    assert len(found) == 2
+    for item in found:
+        n = item["keypoints"].shape[0]
+        assert 0 < n <= 50
+        assert item["scores"].shape == (n,) and item["dispersity"].shape == (n,)
+        assert item["descriptors"].shape == (n, 16)
+        assert torch.allclose(item["descriptors"].norm(dim=1), torch.ones(n), atol=1e-5)
+        kp = item["keypoints"]
+        assert (kp[:, 0] >= 0).all() and (kp[:, 0] <= 95).all() and (kp[:, 1] <= 63).all()
