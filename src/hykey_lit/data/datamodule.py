@@ -1,0 +1,157 @@
+"""HyKeyDataModule: in-vivo and robotic scenes mixed half-and-half in every training batch."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+import torch.distributed as dist
+from torch.utils.data import DataLoader
+
+from .datasets import InVivoDataset, PairConcat, PairDataset, RoboticDataset, collate_pairs
+from .errors import SceneError
+from .normalisation import load_band_stats
+from .samplers import MixedBatchSampler, ShardedBatchSampler, evenly_spaced
+from .scene import Scene, open_scene
+from .splits import read_splits
+
+
+class HyKeyDataModule(L.LightningDataModule):
+    """Loaders for training, validation and test.
+
+    Args:
+        robotic_root: dataset root with robotic scenes (poses), ``calibration/`` and ``splits/``.
+        invivo_root: dataset root with in-vivo scenes (no poses).
+        splits_dir: folder of ``train.yaml``/``val.yaml``/``test.yaml`` inside each root.
+        batch_size: training batch size per process.
+        invivo_fraction: share of in-vivo samples in a training batch (paper 0.5); ignored with one source.
+        frames_per_epoch: training frames per epoch over all processes (paper 10,000).
+        val_frames: at most this many evenly spaced frames per source for validation (None = all).
+        test_frames: likewise for the test split.
+        val_batch_size: batch size of validation and test (default ``batch_size``).
+        warp: homography preset of I1 (``paper`` or ``harder``).
+        augment_strength: photometric strength in training (validation and test use none).
+        partner_stride, partner_max_offset: partner draw for I2 in training.
+        eval_partner_offset: fixed partner offset in validation and test (paper evaluation: 25).
+        band_stats: band statistics file (default: the real camera's raw-count stats).
+        radiometric: white/dark calibration to reflectance.
+        num_workers: loader processes; pin_memory: None = when CUDA is available.
+        seed: seeds warps, augmentations, partners and the batch draw.
+    """
+
+    def __init__(
+        self,
+        robotic_root: str | None = None,
+        invivo_root: str | None = None,
+        splits_dir: str = "splits",
+        batch_size: int = 6,
+        invivo_fraction: float = 0.5,
+        frames_per_epoch: int = 10_000,
+        val_frames: int | None = None,
+        test_frames: int | None = None,
+        val_batch_size: int | None = None,
+        warp: str = "paper",
+        augment_strength: float = 0.25,
+        partner_stride: int = 20,
+        partner_max_offset: int = 100,
+        eval_partner_offset: int = 25,
+        band_stats: str | None = None,
+        radiometric: bool = False,
+        num_workers: int = 2,
+        pin_memory: bool | None = None,
+        seed: int = 42,
+    ) -> None:
+        super().__init__()
+        if robotic_root is None and invivo_root is None:
+            raise ValueError("HyKeyDataModule needs robotic_root, invivo_root or both")
+        if not 0.0 <= invivo_fraction <= 1.0:
+            raise ValueError(f"invivo_fraction must be in [0, 1], got {invivo_fraction}")
+        self.save_hyperparameters()
+        self.roots = {name: Path(root) for name, root in (("invivo", invivo_root), ("robotic", robotic_root))
+                      if root is not None}
+        self._scenes: dict[tuple[str, str], list[Scene]] = {}
+
+    # -- scenes ------------------------------------------------------------------------------------------
+    def scenes(self, source: str, split: str) -> list[Scene]:
+        """Opened (validated) scenes of one source and split, cached."""
+        key = (source, split)
+        if key not in self._scenes:
+            root = self.roots[source]
+            names = read_splits(root, self.hparams.splits_dir)[split]
+            stats = load_band_stats(self.hparams.band_stats, self.hparams.radiometric)
+            kind = "robotic" if source == "robotic" else "invivo"
+            missing = [n for n in names if not (root / n).is_dir()]
+            if missing:
+                raise SceneError(root / self.hparams.splits_dir / f"{split}.yaml",
+                                 f"lists scene {missing[0]} which is not in {root}")
+            self._scenes[key] = [open_scene(root / n, band_stats=stats, radiometric=self.hparams.radiometric,
+                                            kind=kind) for n in names]
+        return self._scenes[key]
+
+    def dataset(self, source: str, split: str) -> PairDataset:
+        training = split == "train"
+        hp = self.hparams
+        kwargs: dict[str, Any] = {
+            "warp": hp.warp,
+            "augment_strength": hp.augment_strength if training else 0.0,
+            "seed": hp.seed if training else hp.seed + 1,
+        }
+        scenes = self.scenes(source, split)
+        if not scenes:
+            raise SceneError(self.roots[source] / hp.splits_dir / f"{split}.yaml", "the split lists no scenes")
+        if source == "robotic":
+            kwargs.update(partner_stride=hp.partner_stride, partner_max_offset=hp.partner_max_offset)
+            if not training:
+                kwargs["partner_offset"] = hp.eval_partner_offset
+            return RoboticDataset(scenes, **kwargs)
+        return InVivoDataset(scenes, **kwargs)
+
+    def setup(self, stage: str | None = None) -> None:
+        splits = {"fit": ("train", "val"), "validate": ("val",), "test": ("test",), "predict": ("test",)}
+        for split in splits.get(stage or "fit", ("train", "val", "test")):
+            for source in self.roots:
+                self.scenes(source, split)
+
+    # -- loaders -----------------------------------------------------------------------------------------
+    def _rank_world(self) -> tuple[int, int]:
+        trainer = getattr(self, "trainer", None)
+        if trainer is not None:
+            return trainer.global_rank, trainer.world_size
+        if dist.is_available() and dist.is_initialized():
+            return dist.get_rank(), dist.get_world_size()
+        return 0, 1
+
+    def _loader(self, dataset: torch.utils.data.Dataset, batch_sampler: Any) -> DataLoader:
+        hp = self.hparams
+        pin = torch.cuda.is_available() if hp.pin_memory is None else hp.pin_memory
+        return DataLoader(dataset, batch_sampler=batch_sampler, collate_fn=collate_pairs,
+                          num_workers=hp.num_workers, pin_memory=pin,
+                          persistent_workers=hp.num_workers > 0)
+
+    def train_dataloader(self) -> DataLoader:
+        sources = list(self.roots)
+        datasets = [self.dataset(s, "train") for s in sources]
+        fractions = [self.hparams.invivo_fraction if s == "invivo" else 1 - self.hparams.invivo_fraction
+                     for s in sources]
+        rank, world = self._rank_world()
+        sampler = MixedBatchSampler([len(d) for d in datasets], fractions, self.hparams.batch_size,
+                                    self.hparams.frames_per_epoch, self.hparams.seed, rank, world)
+        return self._loader(PairConcat(datasets), sampler)
+
+    def _eval_loader(self, split: str, limit: int | None) -> DataLoader:
+        datasets = [self.dataset(s, split) for s in self.roots]
+        indices, offset = [], 0
+        for d in datasets:
+            indices += [offset + i for i in evenly_spaced(len(d), limit)]
+            offset += len(d)
+        rank, world = self._rank_world()
+        batch = self.hparams.val_batch_size or self.hparams.batch_size
+        return self._loader(PairConcat(datasets), ShardedBatchSampler(indices, batch, rank, world))
+
+    def val_dataloader(self) -> DataLoader:
+        return self._eval_loader("val", self.hparams.val_frames)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._eval_loader("test", self.hparams.test_frames)

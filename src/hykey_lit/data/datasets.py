@@ -1,0 +1,188 @@
+"""Training samples: I0, I1 = homography warp of I0, and for robotic scenes I2 = a real second view with its
+relative pose. The sample dict is the contract of DESIGN.md."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from ..models.masking import MASK_MAX_MEAN, MASK_MIN_MEAN, intensity_mask
+from .errors import SceneError
+from .homography import WarpPreset, sample_homography, warp_images
+from .partner import choose_partner, fixed_partner
+from .photometric import photometric_augment
+from .randomness import STREAM_HOMOGRAPHY, STREAM_PARTNER, STREAM_PHOTOMETRIC, rng_for
+from .scene import Scene
+
+SampleKey = int | tuple[int, int]  # index, or (index, epoch) as the samplers yield it
+
+
+class PairDataset(Dataset):
+    """Frames of several scenes as training pairs.
+
+    Args:
+        scenes: opened scenes (``open_scene``).
+        source: name of the data source, stored in each sample (``"robotic"``, ``"invivo"``).
+        with_partner: add I2 with its relative pose (needs poses and intrinsics).
+        warp: homography preset (``"paper"``, ``"harder"``) or ``None`` for the identity.
+        augment_strength: photometric strength s (0 = off: validation and test).
+        augment_partner: apply photometric augmentation to I2 too.
+        partner_stride, partner_max_offset: partner draw in training (``partner.choose_partner``).
+        partner_offset: a fixed partner offset instead (evaluation: 25; it flips sign at the scene's end).
+        seed: base seed; warps and augmentations depend on (seed, epoch, index).
+    """
+
+    def __init__(
+        self,
+        scenes: Sequence[Scene],
+        source: str,
+        with_partner: bool,
+        warp: str | WarpPreset | None = "paper",
+        augment_strength: float = 0.25,
+        augment_partner: bool = True,
+        partner_stride: int = 20,
+        partner_max_offset: int = 100,
+        partner_offset: int | None = None,
+        seed: int = 42,
+        mask_min: float = MASK_MIN_MEAN,
+        mask_max: float = MASK_MAX_MEAN,
+    ) -> None:
+        self.scenes = list(scenes)
+        self.source = source
+        self.with_partner = with_partner
+        self.warp = warp
+        self.augment_strength = augment_strength
+        self.augment_partner = augment_partner
+        self.partner_stride, self.partner_max_offset = partner_stride, partner_max_offset
+        self.partner_offset = partner_offset
+        self.seed = seed
+        self.mask_min, self.mask_max = mask_min, mask_max
+        if with_partner:
+            for scene in self.scenes:
+                if not scene.has_poses or scene.K is None:
+                    raise SceneError(scene.path, "pairs with a second view need poses and intrinsics")
+                if len(scene) < 2:
+                    raise SceneError(scene.path, "pairs with a second view need at least two frames")
+        self.index = [(s, f) for s, scene in enumerate(self.scenes) for f in range(len(scene))]
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, key: SampleKey) -> dict[str, Any]:
+        index, epoch = key if isinstance(key, tuple) else (key, 0)
+        scene_index, position = self.index[index]
+        scene = self.scenes[scene_index]
+        image0 = scene.cube(position)
+        _, h, w = image0.shape
+        if self.warp is None:
+            homography = np.eye(3)
+        else:
+            homography = sample_homography(h, w, rng_for(self.seed, epoch, index, STREAM_HOMOGRAPHY), self.warp)
+        h01 = torch.from_numpy(homography).to(torch.float32)
+        warped, inside = warp_images(image0.unsqueeze(0), h01.unsqueeze(0))
+        photometric = rng_for(self.seed, epoch, index, STREAM_PHOTOMETRIC)
+        image0 = photometric_augment(image0, self.augment_strength, photometric)
+        image1 = photometric_augment(warped[0], self.augment_strength, photometric)
+        sample: dict[str, Any] = {
+            "image0": image0,
+            "image1": image1,
+            "valid0": self._valid(image0),
+            "valid1": self._valid(image1) & inside[0],
+            "H_01": h01,
+            "source": self.source,
+            "scene": scene.name,
+            "frame0": scene.frame_ids[position],
+        }
+        if self.with_partner:
+            partner = self._partner(position, len(scene), rng_for(self.seed, epoch, index, STREAM_PARTNER))
+            image2 = scene.cube(partner)
+            if self.augment_partner:
+                image2 = photometric_augment(image2, self.augment_strength, photometric)
+            rotation, translation = scene.relative_pose(position, partner)
+            k = torch.from_numpy(scene.K).to(torch.float32)
+            sample.update({
+                "image2": image2,
+                "valid2": self._valid(image2),
+                "K0": k,
+                "K2": k.clone(),
+                "R_02": torch.from_numpy(rotation).to(torch.float32),
+                "t_02": torch.from_numpy(translation).to(torch.float32),
+                "frame2": scene.frame_ids[partner],
+            })
+        return sample
+
+    def _valid(self, image: torch.Tensor) -> torch.Tensor:
+        return intensity_mask(image.unsqueeze(0), self.mask_min, self.mask_max)[0]
+
+    def _partner(self, position: int, n_frames: int, rng: np.random.Generator) -> int:
+        if self.partner_offset is not None:
+            partner = fixed_partner(position, n_frames, self.partner_offset)
+            if partner is None:
+                partner = fixed_partner(position, n_frames, -self.partner_offset)
+            if partner is not None:
+                return partner
+        return choose_partner(position, n_frames, self.partner_stride, self.partner_max_offset, rng)
+
+
+class RoboticDataset(PairDataset):
+    """Robotic ex-vivo scenes: I0, I1 and the real second view I2 with pose."""
+
+    def __init__(self, scenes: Sequence[Scene], **kwargs: Any) -> None:
+        kwargs.setdefault("source", "robotic")
+        kwargs.setdefault("with_partner", True)
+        super().__init__(scenes, **kwargs)
+
+
+class InVivoDataset(PairDataset):
+    """In-vivo scenes (no poses): I0 and I1 only."""
+
+    def __init__(self, scenes: Sequence[Scene], **kwargs: Any) -> None:
+        kwargs.setdefault("source", "invivo")
+        kwargs.setdefault("with_partner", False)
+        super().__init__(scenes, **kwargs)
+
+
+PAIR2_KEYS = ("image2", "valid2", "K0", "K2", "R_02", "t_02")
+
+
+def collate_pairs(samples: list[dict[str, Any]]) -> dict[str, Any]:
+    """Stack a list of samples. Keys of the second view are stacked over the samples that have one, and
+    ``index2`` (B2,) says which samples those are, so mixed in-vivo / robotic batches need no padding."""
+    sizes = {tuple(s["image0"].shape) for s in samples}
+    if len(sizes) > 1:
+        raise ValueError(f"samples of one batch must share (C, H, W); got {sorted(sizes)}")
+    batch: dict[str, Any] = {}
+    for key in ("image0", "image1", "valid0", "valid1", "H_01"):
+        batch[key] = torch.stack([s[key] for s in samples])
+    for key in ("source", "scene", "frame0"):
+        batch[key] = [s[key] for s in samples]
+    with_pair = [i for i, s in enumerate(samples) if "image2" in s]
+    batch["index2"] = torch.tensor(with_pair, dtype=torch.long)
+    if with_pair:
+        for key in PAIR2_KEYS:
+            batch[key] = torch.stack([samples[i][key] for i in with_pair])
+        batch["frame2"] = [samples[i]["frame2"] for i in with_pair]
+    return batch
+
+
+class PairConcat(Dataset):
+    """Concatenation of pair datasets that passes ``(index, epoch)`` keys through (torch's ConcatDataset
+    only takes plain integer indices)."""
+
+    def __init__(self, datasets: Sequence[PairDataset]) -> None:
+        self.datasets = list(datasets)
+        self.offsets = np.cumsum([0, *(len(d) for d in self.datasets)])
+
+    def __len__(self) -> int:
+        return int(self.offsets[-1])
+
+    def __getitem__(self, key: SampleKey) -> dict[str, Any]:
+        index, epoch = key if isinstance(key, tuple) else (key, 0)
+        if not 0 <= index < len(self):
+            raise IndexError(f"index {index} out of range for {len(self)} samples")
+        which = int(np.searchsorted(self.offsets, index, side="right")) - 1
+        return self.datasets[which][(int(index - self.offsets[which]), epoch)]

@@ -1,0 +1,27 @@
+"""The one exception users meet for bad data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class SceneError(ValueError):
+    """A scene folder or one of its files is missing, malformed or inconsistent.
+
+    The message starts with the offending path, then says what is wrong, e.g.
+    ``SceneError: K4_lap_close_acquisition_.../hsi_poses.csv: no pose for frame 1200``.
+    """
+
+    def __init__(self, path: str | Path, problem: str) -> None:
+        self.path = Path(path)
+        self.problem = problem
+        super().__init__(f"{_short(self.path)}: {problem}")
+
+
+def _short(path: Path) -> str:
+    """The path from its scene folder on (or the last three parts), which is what a user recognises."""
+    parts = path.parts
+    for i, part in enumerate(parts):
+        if "acquisition" in part or part in ("calibration",):
+            return str(Path(*parts[i:]))
+    return str(Path(*parts[-3:])) if len(parts) > 3 else str(path)

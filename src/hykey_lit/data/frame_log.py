@@ -1,0 +1,40 @@
+"""``frame_log.csv``: per-frame HSI exposure (µs) and the raw robot end-effector pose (SPEC Part B 1.8)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from .errors import SceneError
+
+FRAME_LOG_COLUMNS = ["frame_id", "camera_exposure_hsi", "camera_exposure_rgb", "link_position_x",
+                     "link_position_y", "link_position_z", "link_orientation_x", "link_orientation_y",
+                     "link_orientation_z", "link_orientation_w"]
+
+
+def read_exposures(path: str | Path) -> dict[int, float]:
+    """frame_id -> HSI exposure in µs."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except OSError as exc:
+        raise SceneError(path, f"unreadable frame log ({exc})") from exc
+    if not rows or "frame_id" not in rows[0] or "camera_exposure_hsi" not in rows[0]:
+        raise SceneError(path, "expected columns frame_id and camera_exposure_hsi")
+    out = {}
+    for line, row in enumerate(rows, start=2):
+        try:
+            out[int(row["frame_id"])] = float(row["camera_exposure_hsi"])
+        except (TypeError, ValueError) as exc:
+            raise SceneError(path, f"line {line}: not a number ({exc})") from exc
+    return out
+
+
+def write_frame_log(path: str | Path, rows: list[dict[str, float]]) -> None:
+    """Write rows with the columns of ``FRAME_LOG_COLUMNS`` (missing values left empty)."""
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=FRAME_LOG_COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: row.get(k, "") for k in FRAME_LOG_COLUMNS})

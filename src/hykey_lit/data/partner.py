@@ -1,0 +1,37 @@
+"""Partner frame I2 for the epipolar term (SPEC Part B 2.2, decided anew here).
+
+The reference scores ~20 random candidates by a rotation/baseline heuristic with a per-worker curriculum,
+which makes results depend on worker count and persistence (SPEC Part B 8.5). hykey_lit draws the offset
+uniformly from the multiples of ``stride`` up to ``max_offset``, earlier or later, among the frames that
+exist: the same stride and range as the reference's mature curriculum, deterministic per
+(seed, epoch, index), independent of workers. Evaluation uses the fixed step (``partner_offset``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def partner_candidates(position: int, n_frames: int, stride: int, max_offset: int) -> np.ndarray:
+    """Positions at +-k * stride (k >= 1, k * stride <= max_offset) inside [0, n_frames)."""
+    if stride < 1:
+        raise ValueError(f"partner stride must be >= 1, got {stride}")
+    steps = np.arange(stride, max(max_offset, stride) + 1, stride)
+    candidates = np.concatenate([position - steps, position + steps])
+    return candidates[(candidates >= 0) & (candidates < n_frames)]
+
+
+def choose_partner(position: int, n_frames: int, stride: int, max_offset: int, rng: np.random.Generator) -> int:
+    """A partner position for frame ``position``; the nearest frame when no multiple of the stride exists."""
+    candidates = partner_candidates(position, n_frames, stride, max_offset)
+    if candidates.size == 0:
+        if n_frames < 2:
+            raise ValueError("a scene needs at least two frames to draw a partner")
+        return position + 1 if position + 1 < n_frames else position - 1
+    return int(candidates[rng.integers(candidates.size)])
+
+
+def fixed_partner(position: int, n_frames: int, offset: int) -> int | None:
+    """The evaluation partner ``position + offset`` (None past the end)."""
+    partner = position + offset
+    return partner if 0 <= partner < n_frames else None

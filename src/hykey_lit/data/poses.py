@@ -1,0 +1,74 @@
+"""Camera poses: ``hsi_poses.csv`` (camera-to-world, SPEC Part B 1.8) and relative poses."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import torch
+from kornia.geometry.conversions import quaternion_to_rotation_matrix, rotation_matrix_to_quaternion
+
+from .errors import SceneError
+
+POSE_COLUMNS = ["frame_id", "link_position_x", "link_position_y", "link_position_z", "link_orientation_w",
+                "link_orientation_x", "link_orientation_y", "link_orientation_z", "transformation_matrix"]
+
+
+def read_poses(path: str | Path) -> dict[int, np.ndarray]:
+    """frame_id -> 4x4 camera-to-world (world = robot base, metres). The quaternion is read scalar-first."""
+    path = Path(path)
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except OSError as exc:
+        raise SceneError(path, f"unreadable pose file ({exc})") from exc
+    if not rows:
+        raise SceneError(path, "no pose rows")
+    missing = [c for c in POSE_COLUMNS[:8] if c not in rows[0]]
+    if missing:
+        raise SceneError(path, f"missing columns {missing}")
+    ids, centres, quats = [], [], []
+    for line, row in enumerate(rows, start=2):
+        try:
+            ids.append(int(row["frame_id"]))
+            centres.append([float(row[f"link_position_{a}"]) for a in "xyz"])
+            quats.append([float(row[f"link_orientation_{a}"]) for a in "wxyz"])
+        except (TypeError, ValueError) as exc:
+            raise SceneError(path, f"line {line}: not a number ({exc})") from exc
+    q = torch.tensor(quats, dtype=torch.float64)
+    norms = q.norm(dim=1)
+    good = torch.isfinite(norms) & (norms > 1e-6) & torch.from_numpy(np.isfinite(centres).all(axis=1))
+    if not good.all():
+        line = int(torch.nonzero(~good)[0, 0]) + 2
+        raise SceneError(path, f"line {line}: non-finite position or zero quaternion")
+    rotations = quaternion_to_rotation_matrix(q / norms[:, None]).numpy()
+    if len(set(ids)) != len(ids):
+        raise SceneError(path, "duplicate frame_id rows")
+    poses = {}
+    for fid, rot, c in zip(ids, rotations, centres):
+        pose = np.eye(4)
+        pose[:3, :3], pose[:3, 3] = rot, c
+        poses[fid] = pose
+    return poses
+
+
+def write_poses(path: str | Path, poses: dict[int, np.ndarray]) -> None:
+    """Write camera-to-world poses in the real file's column layout."""
+    path = Path(path)
+    ids = sorted(poses)
+    mats = np.stack([poses[i] for i in ids]).astype(np.float64)
+    quats = rotation_matrix_to_quaternion(torch.from_numpy(mats[:, :3, :3].copy())).numpy()  # (w, x, y, z)
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(POSE_COLUMNS)
+        for fid, mat, q in zip(ids, mats, quats):
+            flat = "[" + " ".join(f"{v:.10g}" for v in mat.reshape(-1)) + "]"
+            writer.writerow([fid, *(f"{v:.10g}" for v in mat[:3, 3]), *(f"{v:.10g}" for v in q), flat])
+
+
+def relative_pose(cam_to_world_a: np.ndarray, cam_to_world_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R_ab, t_ab) with X_b = R_ab X_a + t_ab, from two camera-to-world poses (SPEC Part B 1.8)."""
+    r_a, c_a = cam_to_world_a[:3, :3], cam_to_world_a[:3, 3]
+    r_b, c_b = cam_to_world_b[:3, :3], cam_to_world_b[:3, 3]
+    return r_b.T @ r_a, r_b.T @ (c_a - c_b)

@@ -1,0 +1,320 @@
+"""Scenes on disk: the robotic ex-vivo format (SPEC Part B 1) and the in-vivo format (Part C 6).
+
+``open_scene`` validates everything a user can get wrong when the scene is opened, and raises ``SceneError``
+naming the file and the problem; frames are read lazily afterwards, and a frame that turns out corrupt
+raises the same error.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import kornia
+import numpy as np
+import torch
+
+from .bands import MOSAIC, N_BANDS
+from .calibration import HSI_CALIBRATION, CameraCalibration, read_calibration
+from .demosaic import demosaic
+from .errors import SceneError
+from .frame_log import read_exposures
+from .normalisation import BandStats, load_band_stats
+from .poses import read_poses, relative_pose
+
+SceneKind = Literal["robotic", "invivo"]
+FRAME_NAME = re.compile(r"^(\d{8})\.npy$")
+# Frames are scanned for NaN at open when a scene's frame data is at most this large; larger scenes are
+# checked frame by frame as they are read (reading 100 GB to open a dataset would help nobody).
+VALUE_SCAN_LIMIT_BYTES = 1 << 30
+
+
+@dataclass
+class Reference:
+    """A white or dark reference frame: ``white_<exposure>_<info>.npy``."""
+
+    path: Path
+    exposure: float
+
+
+@dataclass
+class Scene:
+    """One video: frames, intrinsics, poses. Build with ``open_scene``.
+
+    ``cube(i)`` is frame ``i`` (0-based position in ``frame_ids``) as a (16, H, W) float32 tensor in [0, 1].
+    """
+
+    path: Path
+    kind: SceneKind
+    frame_ids: list[int]
+    frame_shape: tuple[int, ...]
+    calibration: CameraCalibration | None
+    band_stats: BandStats
+    radiometric: bool = False
+    poses: dict[int, np.ndarray] | None = None
+    exposures: dict[int, float] | None = None
+    white: Reference | None = None
+    dark: Reference | None = None
+    has_depth: bool = False
+    _references: tuple[torch.Tensor, torch.Tensor] | None = field(default=None, repr=False)
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    @property
+    def K(self) -> np.ndarray | None:  # noqa: N802 - the usual name of the intrinsic matrix
+        """3x3 HSI intrinsics in cube pixels (float64), or None for an in-vivo scene without calibration."""
+        return None if self.calibration is None else self.calibration.camera_matrix
+
+    @property
+    def has_poses(self) -> bool:
+        return self.poses is not None
+
+    @property
+    def is_mosaic(self) -> bool:
+        return len(self.frame_shape) == 2
+
+    @property
+    def cube_size(self) -> tuple[int, int]:
+        """(H, W) of the demosaiced cube."""
+        if self.is_mosaic:
+            return self.frame_shape[0] // MOSAIC, self.frame_shape[1] // MOSAIC
+        return self.frame_shape[0], self.frame_shape[1]
+
+    def __len__(self) -> int:
+        return len(self.frame_ids)
+
+    def frame_path(self, i: int) -> Path:
+        return self.path / "HSI" / f"{self.frame_ids[i]:08d}.npy"
+
+    def raw_cube(self, i: int) -> torch.Tensor:
+        """Frame ``i`` demosaiced (or read as a cube), in counts (or reflectance with radiometric on)."""
+        path = self.frame_path(i)
+        frame = load_frame(path, self.frame_shape)
+        cube = self._as_cube(frame)
+        if self.radiometric:
+            cube = self._calibrate(cube, self.frame_ids[i])
+        return cube
+
+    def cube(self, i: int) -> torch.Tensor:
+        """Frame ``i``: (16, H, W) float32 in [0, 1], normalised per band."""
+        return self.band_stats.normalise(self.raw_cube(i))
+
+    def pose(self, i: int) -> np.ndarray | None:
+        """4x4 camera-to-world pose of frame ``i`` (metres), or None when the scene has no poses."""
+        return None if self.poses is None else self.poses[self.frame_ids[i]]
+
+    def relative_pose(self, i: int, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """(R, t) mapping camera-``i`` to camera-``j`` coordinates: X_j = R X_i + t."""
+        if self.poses is None:
+            raise SceneError(self.path, "scene has no poses (hsi_poses.csv)")
+        return relative_pose(self.pose(i), self.pose(j))
+
+    def depth(self, i: int) -> np.ndarray:
+        """(H, W) float32 z-depth in metres in the camera frame (0 where no surface), from ``depth/``."""
+        if not self.has_depth:
+            raise SceneError(self.path, "scene has no depth/ folder")
+        path = self.path / "depth" / f"{self.frame_ids[i]:08d}.npy"
+        depth = load_frame(path, self.cube_size)
+        return depth.astype(np.float32)
+
+    def _as_cube(self, frame: np.ndarray) -> torch.Tensor:
+        if self.is_mosaic:
+            return demosaic(frame)
+        return torch.from_numpy(frame.astype(np.float32)).permute(2, 0, 1).contiguous()
+
+    def _calibrate(self, cube: torch.Tensor, frame_id: int) -> torch.Tensor:
+        """Reflectance (I - D') / (W' - D') with references scaled by the exposure ratio (SPEC Part B 1.4)."""
+        assert self.white is not None and self.dark is not None and self.exposures is not None
+        if self._references is None:  # demosaic the references once per scene, not per sample
+            self._references = (self._as_cube(load_frame(self.white.path, self.frame_shape)),
+                                 self._as_cube(load_frame(self.dark.path, self.frame_shape)))
+        white, dark = self._references
+        ratio = self.exposures[frame_id] / self.white.exposure
+        blur = kornia.filters.GaussianBlur2d((13, 13), (2.0, 2.0), border_type="reflect")  # sigma 2, 3 sigma
+        scaled = blur(torch.stack([white, dark]) * ratio)
+        w_ref, d_ref = scaled[0].clamp_min(100.0), scaled[1]
+        return ((cube - d_ref) / (w_ref - d_ref + 1e-6)).clamp_(0, 1)
+
+
+def load_frame(path: Path, expected_shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """Read one ``.npy`` frame, raising SceneError for an unreadable file, a wrong shape or NaNs."""
+    try:
+        frame = np.load(path, allow_pickle=False)
+    except FileNotFoundError as exc:
+        raise SceneError(path, "file not found") from exc
+    except (OSError, ValueError, EOFError) as exc:
+        raise SceneError(path, f"unreadable .npy file ({exc})") from exc
+    if expected_shape is not None and tuple(frame.shape) != tuple(expected_shape):
+        raise SceneError(path, f"shape {tuple(frame.shape)}, expected {tuple(expected_shape)} like the scene's "
+                               "other frames")
+    _check_dtype(path, frame.dtype)
+    if frame.dtype.kind == "f" and not np.isfinite(frame).all():
+        raise SceneError(path, f"{int((~np.isfinite(frame)).sum())} NaN or infinite values")
+    return frame
+
+
+def _check_dtype(path: Path, dtype: np.dtype) -> None:
+    if dtype.kind not in "uif" or dtype.itemsize > 8:
+        raise SceneError(path, f"dtype {dtype} is not a numeric image type (expected uint16 counts or float)")
+
+
+def _frame_header(path: Path) -> tuple[tuple[int, ...], np.dtype]:
+    try:
+        frame = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise SceneError(path, f"unreadable .npy file ({exc})") from exc
+    return tuple(frame.shape), frame.dtype
+
+
+def _check_frame_shape(path: Path, shape: tuple[int, ...], kind: SceneKind) -> None:
+    if len(shape) == 2:
+        if shape[0] % MOSAIC or shape[1] % MOSAIC or min(shape) < 2 * MOSAIC:
+            raise SceneError(path, f"a raw mosaic must have sides that are multiples of {MOSAIC}, got {shape}")
+    elif len(shape) == 3 and kind == "invivo":
+        if shape[2] != N_BANDS:
+            raise SceneError(path, f"a demosaiced cube must be H x W x {N_BANDS}, got {shape}")
+    else:
+        expected = "a 2-D raw mosaic" + (" or an H x W x 16 cube" if kind == "invivo" else "")
+        raise SceneError(path, f"expected {expected}, got shape {shape}")
+
+
+def _find_reference(scene: Path, prefix: str, required: bool) -> Reference | None:
+    found = sorted(scene.glob(f"{prefix}_*.npy"))
+    if not found:
+        if required:
+            raise SceneError(scene / f"{prefix}_<exposure>_<info>.npy", f"no {prefix} reference in the scene")
+        return None
+    if len(found) > 1:
+        raise SceneError(found[1], f"more than one {prefix} reference: {[p.name for p in found]}")
+    token = found[0].stem.split("_")[1] if found[0].stem.count("_") >= 1 else ""
+    if not token.isdigit():
+        raise SceneError(found[0], f"cannot read the exposure (µs) from the name: expected {prefix}_<int>_...")
+    return Reference(found[0], float(token))
+
+
+def discover_scenes(root: str | Path) -> list[Path]:
+    """Scene folders under ``root``: sub-folders holding ``HSI/``, except ChArUco captures (``HE_calib_*``)
+    and ``calibration/``, sorted by name."""
+    root = Path(root)
+    if not root.is_dir():
+        raise SceneError(root, "dataset root is not a folder")
+    return sorted(p for p in root.iterdir()
+                  if p.is_dir() and (p / "HSI").is_dir() and not p.name.startswith("HE_") and p.name != "calibration")
+
+
+def open_scene(
+    path: str | Path,
+    *,
+    calibration_dir: str | Path | None = None,
+    band_stats: BandStats | str | Path | None = None,
+    radiometric: bool = False,
+    kind: SceneKind | None = None,
+    check_values: bool | None = None,
+) -> Scene:
+    """Open and validate a scene folder.
+
+    Args:
+        path: the scene folder (``HSI/########.npy`` frames, ...).
+        calibration_dir: folder with ``HSI/calibration_data.xml``; default ``<dataset root>/calibration``.
+        band_stats: stats or a stats file; default the real camera's raw-count stats.
+        radiometric: white/dark calibration to reflectance (needs references and ``frame_log.csv``).
+        kind: ``"robotic"`` (poses required) or ``"invivo"``; default robotic iff ``hsi_poses.csv`` exists.
+        check_values: scan every frame for NaNs now; default when the frames total at most 1 GiB (otherwise
+            each frame is checked when read).
+
+    Raises:
+        SceneError: naming the file and the problem.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise SceneError(path, "scene folder not found")
+    kind = kind or ("robotic" if (path / "hsi_poses.csv").exists() else "invivo")
+    robotic = kind == "robotic"
+
+    hsi = path / "HSI"
+    if not hsi.is_dir():
+        raise SceneError(hsi, "no HSI/ folder of frames")
+    files = sorted(hsi.glob("*.npy"))
+    strays = [f.name for f in files if not FRAME_NAME.match(f.name)]
+    if strays:
+        raise SceneError(hsi / strays[0], "frame files must be named by an 8-digit frame id (00000042.npy)")
+    if not files:
+        raise SceneError(hsi, "no frames (HSI/########.npy)")
+    frame_ids = [int(f.stem) for f in files]
+
+    shape, dtype = _frame_header(files[0])
+    _check_frame_shape(files[0], shape, kind)
+    total = 0
+    for f in files:
+        f_shape, f_dtype = _frame_header(f)
+        if f_shape != shape:
+            raise SceneError(f, f"shape {f_shape}, expected {shape} like {files[0].name}")
+        _check_dtype(f, f_dtype)
+        total += int(np.prod(f_shape)) * f_dtype.itemsize
+    if check_values is None:
+        check_values = total <= VALUE_SCAN_LIMIT_BYTES
+    if check_values:
+        for f in files:
+            load_frame(f, shape)
+
+    white = _find_reference(path, "white", required=robotic or radiometric)
+    dark = _find_reference(path, "dark", required=robotic or radiometric or white is not None)
+    if white is not None and dark is None:
+        raise SceneError(path / "dark_<exposure>_<info>.npy", "white reference present but no dark reference")
+    if white is not None and dark is not None:
+        if white.exposure != dark.exposure:
+            raise SceneError(dark.path, f"dark exposure {dark.exposure:g} µs differs from white {white.exposure:g} µs")
+        for ref in (white, dark):
+            ref_shape, ref_dtype = _frame_header(ref.path)
+            if ref_shape != shape:
+                raise SceneError(ref.path, f"shape {ref_shape}, expected {shape} like the frames")
+            _check_dtype(ref.path, ref_dtype)
+            if check_values:
+                load_frame(ref.path, shape)
+
+    exposures = None
+    log = path / "frame_log.csv"
+    if log.exists():
+        exposures = read_exposures(log)
+    elif robotic or radiometric:
+        raise SceneError(log, "missing (needed for exposures)")
+    if radiometric:
+        assert exposures is not None
+        missing = [fid for fid in frame_ids if fid not in exposures]
+        if missing:
+            raise SceneError(log, f"no exposure for frame {missing[0]}")
+
+    poses = None
+    if robotic:
+        pose_file = path / "hsi_poses.csv"
+        if not pose_file.exists():
+            raise SceneError(pose_file, "missing: a robotic scene needs camera poses")
+        poses = read_poses(pose_file)
+        missing = [fid for fid in frame_ids if fid not in poses]
+        if missing:
+            raise SceneError(pose_file, f"no pose for frame {missing[0]}")
+
+    calib_dir = Path(calibration_dir) if calibration_dir is not None else path.parent / "calibration"
+    calib_file = calib_dir / HSI_CALIBRATION
+    calibration = None
+    if calib_file.exists() or robotic:
+        calibration = read_calibration(calib_file)
+
+    has_depth = (path / "depth").is_dir()
+    if has_depth:
+        for fid in frame_ids:
+            if not (path / "depth" / f"{fid:08d}.npy").exists():
+                raise SceneError(path / "depth" / f"{fid:08d}.npy", "missing depth map for this frame")
+
+    if band_stats is None or isinstance(band_stats, (str, Path)):
+        band_stats = load_band_stats(band_stats, radiometric)
+    if len(band_stats.lo) != N_BANDS:
+        raise SceneError(path, f"band stats hold {len(band_stats.lo)} bands, the camera has {N_BANDS}")
+
+    return Scene(path=path, kind=kind, frame_ids=frame_ids, frame_shape=shape, calibration=calibration,
+                 band_stats=band_stats, radiometric=radiometric, poses=poses, exposures=exposures,
+                 white=white, dark=dark, has_depth=has_depth)

@@ -1,0 +1,40 @@
+"""Split files: YAML lists of scene folder names (SPEC Part B 1.10, Part C 8)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from .errors import SceneError
+
+SPLITS = ("train", "val", "test")
+
+
+def read_split(path: str | Path) -> list[str]:
+    """A YAML list of scene names (or a mapping with a ``scenes`` list)."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(path, "split file not found")
+    try:
+        content = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise SceneError(path, f"not valid YAML ({exc})") from exc
+    if isinstance(content, dict):
+        content = content.get("scenes")
+    if not isinstance(content, list) or not all(isinstance(s, str) for s in content):
+        raise SceneError(path, "expected a YAML list of scene folder names")
+    return content
+
+
+def read_splits(root: str | Path, splits_dir: str | Path = "splits") -> dict[str, list[str]]:
+    """``<root>/<splits_dir>/{train,val,test}.yaml``; a scene in two splits is an error."""
+    folder = Path(root) / splits_dir
+    splits = {name: read_split(folder / f"{name}.yaml") for name in SPLITS}
+    seen: dict[str, str] = {}
+    for name, scenes in splits.items():
+        for scene in scenes:
+            if scene in seen:
+                raise SceneError(folder / f"{name}.yaml", f"scene {scene} is also in the {seen[scene]} split")
+            seen[scene] = name
+    return splits

@@ -1,0 +1,85 @@
+"""Writers for the on-disk formats, so that tests and the synthetic generator make datasets the readers accept."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from .calibration import HSI_CALIBRATION, CameraCalibration, write_calibration
+from .demosaic import mosaic_from_cube
+from .frame_log import write_frame_log
+from .poses import write_poses
+
+MAX_COUNT = 1023  # 10-bit sensor
+
+
+def quantise_counts(values: np.ndarray | torch.Tensor) -> np.ndarray:
+    """Round to integer counts, clip to the 10-bit range, as uint16 (the real frames' dtype)."""
+    array = values.numpy() if isinstance(values, torch.Tensor) else np.asarray(values)
+    return np.clip(np.rint(array), 0, MAX_COUNT).astype(np.uint16)
+
+
+def cube_to_raw_mosaic(cube_counts: np.ndarray | torch.Tensor) -> np.ndarray:
+    """(16, h, w) cube in counts -> (4h, 4w) uint16 raw mosaic whose demosaic returns the cube."""
+    return quantise_counts(mosaic_from_cube(cube_counts))
+
+
+def write_calibration_folder(root: str | Path, calibration: CameraCalibration) -> Path:
+    """``<root>/calibration/HSI/calibration_data.xml`` (the part of the calibration folder hykey_lit reads)."""
+    path = Path(root) / "calibration" / HSI_CALIBRATION
+    write_calibration(path, calibration)
+    return path
+
+
+class SceneWriter:
+    """Write one scene folder frame by frame.
+
+    >>> writer = SceneWriter(root / "K9_lap_close_acquisition_2024-01-01_00-00-00")
+    >>> writer.add_frame(0, mosaic, exposure_us=5000, pose=cam_to_world, depth=depth)
+    >>> writer.finish(white=white_mosaic, dark=dark_mosaic, reference_exposure_us=5000)
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        (self.path / "HSI").mkdir(parents=True, exist_ok=True)
+        self._log: list[dict[str, float]] = []
+        self._poses: dict[int, np.ndarray] = {}
+
+    def add_frame(self, frame_id: int, frame: np.ndarray, exposure_us: float | None = None,
+                  pose: np.ndarray | None = None, depth: np.ndarray | None = None) -> None:
+        np.save(self.path / "HSI" / f"{frame_id:08d}.npy", frame)
+        if exposure_us is not None:
+            row: dict[str, float] = {"frame_id": frame_id, "camera_exposure_hsi": exposure_us}
+            if pose is not None:
+                row.update({f"link_position_{a}": float(v) for a, v in zip("xyz", pose[:3, 3])})
+            self._log.append(row)
+        if pose is not None:
+            self._poses[frame_id] = np.asarray(pose, dtype=np.float64)
+        if depth is not None:
+            (self.path / "depth").mkdir(exist_ok=True)
+            np.save(self.path / "depth" / f"{frame_id:08d}.npy", depth.astype(np.float32))
+
+    def finish(self, white: np.ndarray | None = None, dark: np.ndarray | None = None,
+               reference_exposure_us: int = 0) -> Path:
+        """Write the frame log, the poses (if any) and the references (if given)."""
+        if self._log:
+            write_frame_log(self.path / "frame_log.csv", self._log)
+        if self._poses:
+            write_poses(self.path / "hsi_poses.csv", self._poses)
+        if white is not None:
+            np.save(self.path / f"white_{int(reference_exposure_us)}_ref.npy", white)
+        if dark is not None:
+            np.save(self.path / f"dark_{int(reference_exposure_us)}_ref.npy", dark)
+        return self.path
+
+
+def write_split(path: str | Path, scenes: Iterable[str]) -> Path:
+    """A split file: a YAML list of scene folder names."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(sorted(scenes)))
+    return path
