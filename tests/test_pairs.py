@@ -32,7 +32,7 @@ def test_paper_preset_ranges() -> None:
     for index in range(30):
         hom = sample_homography(h, w, rng_for(1, 0, index, 1), "paper")
         # local linear map at the image centre, by central differences
-        def f(x: float, y: float) -> np.ndarray:
+        def f(x: float, y: float, hom: np.ndarray = hom) -> np.ndarray:
             p = hom @ np.array([x, y, 1.0])
             return p[:2] / p[2]
 
