@@ -17,3 +17,11 @@ torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
 def _seed() -> None:
     torch.manual_seed(0)
     np.random.seed(0)
+
+
+@pytest.fixture(scope="session")
+def tiny_data(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """The `tiny` synthetic preset, generated once per test session."""
+    from hykey_lit.synth import generate
+
+    return generate(tmp_path_factory.mktemp("tiny"), "tiny", seed=0, progress=False)

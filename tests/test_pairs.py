@@ -72,6 +72,8 @@ def test_photometric_identity_at_zero_and_in_range() -> None:
     img[:, :5] = 0
     out = photometric_augment(img, 1.0, np.random.default_rng(0))
     assert out.min() >= 0 and out.max() <= 1 and (out[:, :5] == 0).all() and not torch.equal(out, img)
+    img[:, :5] = 0.005  # dark but not black: still dark after augmentation
+    assert torch.equal(photometric_augment(img, 1.0, np.random.default_rng(1))[:, :5], img[:, :5])
 
 
 def test_partner_offsets_are_multiples_of_the_stride_both_ways() -> None:

@@ -12,7 +12,8 @@ import torch
 from kornia.filters import gaussian_blur2d
 
 
-def photometric_augment(image: torch.Tensor, strength: float, rng: np.random.Generator) -> torch.Tensor:
+def photometric_augment(image: torch.Tensor, strength: float, rng: np.random.Generator,
+                        dark_below: float = 0.01) -> torch.Tensor:
     """Spectral gain and tilt, brightness and contrast jitter, blur and noise; s = 0 is the identity.
 
     Args:
@@ -20,15 +21,17 @@ def photometric_augment(image: torch.Tensor, strength: float, rng: np.random.Gen
         strength: s in [0, 1] (training default 0.25).
         rng: per-sample generator.
 
+        dark_below: pixels whose band mean is below this (outside the field stop, warped-out borders) keep
+            their values: the reference's contrast blend lifts them above the validity threshold (SPEC B 8.9).
+
     Returns:
-        (C, H, W) in [0, 1]. Pixels that were exactly 0 (outside the field stop, warped-out borders) stay 0:
-        the reference's contrast blend lifts them above the validity threshold (SPEC Part B 8.9).
+        (C, H, W) in [0, 1].
     """
     s = float(np.clip(strength, 0.0, 1.0))
     if s == 0:
         return image
     c = image.shape[0]
-    black = image.amax(dim=0, keepdim=True) == 0
+    dark = image.mean(dim=0, keepdim=True) < dark_below
     out = (image * (1 + 0.2 * s * rng.uniform(-1, 1))).clamp(0, 1)
     t = torch.linspace(-1, 1, c, dtype=image.dtype).view(c, 1, 1)
     a1, a2 = 0.1 * s * rng.uniform(-1, 1), 0.05 * s * rng.uniform(-1, 1)
@@ -45,4 +48,4 @@ def photometric_augment(image: torch.Tensor, strength: float, rng: np.random.Gen
     if rng.uniform() < 0.5:
         noise = torch.from_numpy(rng.standard_normal(out.shape).astype(np.float32)).to(out.dtype)
         out = out + 0.05 * s * noise
-    return out.clamp(0, 1).masked_fill(black, 0.0)
+    return torch.where(dark, image, out.clamp(0, 1))

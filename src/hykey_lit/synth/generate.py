@@ -1,0 +1,203 @@
+"""Write synthetic datasets in the real on-disk formats (robotic with poses, in-vivo without).
+
+Exposure times in `frame_log.csv` are the exposure gain times 15 µs: a nominal number that keeps frames and
+references consistent (the radiometric calibration only uses their ratio)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from ..data.calibration import CameraCalibration
+from ..data.demosaic import mosaic_from_cube
+from ..data.writers import SceneWriter, write_calibration_folder, write_split
+from .render import DARK_LEVEL, Lighting, field_stop, intrinsics, render, sensor_counts
+from .spectra import xyz_to_srgb
+from .surface import HeightMap, Surface
+from .tissue import make_textures
+from .trajectories import handheld_path, hemisphere_sweep, trocar_path
+
+GENERATOR_VERSION = 1
+# The real camera's raw 99th percentiles per band (SPEC Part B 1.5): exposure is set to land near them.
+REAL_RAW_HI = np.array([504, 577, 605, 674, 702, 761, 793, 788, 728, 747, 762, 806, 869, 917, 1020, 1023.0])
+ILLUMINANTS = {"lap": "kinoton_75p_xenon", "surg": "cie_led_b3"}
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    organ: str  # tag, e.g. K1
+    kind: str  # kidney, liver, colon
+    lighting: str  # lap, surg
+    trajectory: str  # close, far, trocar, handheld
+    split: str
+    frames: int
+
+    def name(self, index: int) -> str:
+        minutes, seconds = divmod(index * 97, 60)
+        stamp = f"2024-08-28_{20 + minutes // 60:02d}-{minutes % 60:02d}-{seconds:02d}"
+        return f"{self.organ}_{self.lighting}_{self.trajectory}_acquisition_{stamp}"
+
+
+@dataclass(frozen=True)
+class Preset:
+    height: int
+    width: int
+    texture: int
+    robotic: tuple[SceneSpec, ...]
+    invivo: tuple[SceneSpec, ...]
+    extra: dict = field(default_factory=dict)
+
+
+def _organ_scenes(organs: dict[str, tuple[str, str]], combos: tuple[tuple[str, str], ...], frames: int
+                  ) -> tuple[SceneSpec, ...]:
+    return tuple(SceneSpec(tag, kind, light, traj, split, frames)
+                 for tag, (kind, split) in organs.items() for light, traj in combos)
+
+
+def _patients(splits: dict[str, str], frames: int) -> tuple[SceneSpec, ...]:
+    return tuple(SceneSpec(tag, "colon", "lap", "invivo", split, frames) for tag, split in splits.items())
+
+
+PRESETS = {
+    # seconds; for tests
+    "tiny": Preset(48, 64, 256,
+                   _organ_scenes({"K1": ("kidney", "train"), "K2": ("kidney", "val"), "K3": ("kidney", "test")},
+                                 (("lap", "close"),), 12)
+                   + (SceneSpec("L1", "liver", "surg", "trocar", "train", 12),),
+                   _patients({"P1": "train", "P2": "val", "P3": "test"}, 8)),
+    # the default data of `fit`: small cubes for CPU training
+    "demo": Preset(80, 128, 320,
+                   _organ_scenes({"K1": ("kidney", "train"), "K3": ("kidney", "train"), "L3": ("liver", "train"),
+                                  "K2": ("kidney", "val"), "L2": ("liver", "val"),
+                                  "K4": ("kidney", "test"), "L1": ("liver", "test")},
+                                 (("lap", "close"), ("surg", "far"), ("lap", "trocar")), 40),
+                   _patients({"P1": "train", "P2": "train", "P3": "train", "P4": "train", "P5": "val",
+                              "P6": "test"}, 40)),
+    # the paper's cube size and many frames; for GPU runs (hours to generate on a CPU)
+    "paper": Preset(272, 512, 1024,
+                    _organ_scenes({**{f"K{i}": ("kidney", "train") for i in (1, 3, 5, 6, 7)},
+                                   "L3": ("liver", "train"), "K2": ("kidney", "val"), "L2": ("liver", "val"),
+                                   "K4": ("kidney", "test"), "L1": ("liver", "test")},
+                                  (("lap", "close"), ("lap", "far"), ("lap", "trocar"),
+                                   ("surg", "close"), ("surg", "far"), ("surg", "trocar")), 300),
+                    _patients({**{f"P{i}": "train" for i in range(1, 10)}, "P10": "val", "P11": "test",
+                               "P12": "test"}, 400)),
+}
+
+
+def _poses(spec: SceneSpec, target: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
+    if spec.trajectory == "close":
+        return hemisphere_sweep(target, rng.uniform(0.10, 0.14), spec.frames, rng)
+    if spec.trajectory == "far":
+        return hemisphere_sweep(target, rng.uniform(0.20, 0.26), spec.frames, rng)
+    if spec.trajectory == "trocar":
+        return trocar_path(target, spec.frames, rng)
+    return handheld_path(target, spec.frames, rng)
+
+
+class _Organ:
+    """Surface and textures of one organ, shared by all its scenes (same physical organ)."""
+
+    def __init__(self, kind: str, seed: int, texture: int, breathing: float) -> None:
+        rng = np.random.default_rng(seed)
+        self.surface = Surface.random(kind, rng, breathing=breathing)
+        self.height_map = HeightMap(self.surface, resolution=max(512, 2 * texture))
+        self.textures = make_textures(self.surface, rng, size=texture)
+        self._appearance: dict[str, torch.Tensor] = {}
+
+    def appearance(self, illuminant: str) -> torch.Tensor:
+        if illuminant not in self._appearance:
+            self._appearance[illuminant] = self.textures.appearance(illuminant)[0]
+        return self._appearance[illuminant]
+
+
+def write_scene(root: Path, spec: SceneSpec, index: int, organ: _Organ, preset: Preset, seed: int,
+                with_poses: bool, noise: bool = True, on_frame: Callable[[], None] | None = None) -> Path:
+    """Render and write one scene folder."""
+    rng = np.random.default_rng([seed, index, 7])
+    h, w = preset.height, preset.width
+    k = intrinsics(h, w)
+    lighting = Lighting(spec.lighting, ILLUMINANTS[spec.lighting])
+    texture = organ.appearance(lighting.illuminant)
+    labels = torch.from_numpy(organ.textures.labels)
+    target = np.array([*organ.surface.centre, organ.surface.height * 0.6])
+    poses = _poses(spec, target, rng)
+    writer = SceneWriter(root / spec.name(index))
+    gain = display = None
+    for i, pose in enumerate(poses):
+        frame = render(organ.height_map, texture, labels, k, pose, (h, w), lighting, frame=float(i))
+        if gain is None:  # exposure: per-band 99th percentiles near the real camera's (set on the first frame)
+            seen = frame.seen.view(-1)
+            p99 = np.percentile(frame.signal.view(16, -1)[:, seen].numpy(), 99, axis=1)
+            gain = float(np.mean(REAL_RAW_HI - DARK_LEVEL) / max(np.mean(p99), 1e-9))
+            y99 = np.percentile(frame.xyz[1].view(-1)[seen].numpy(), 99)
+            display = 0.9 / max(float(y99), 1e-9)
+        mosaic = sensor_counts(mosaic_from_cube(frame.signal), gain, rng, noise)
+        exposure = int(round(gain * 15))
+        writer.add_frame(i, mosaic, exposure_us=exposure, pose=pose if with_poses else None,
+                         depth=frame.depth.numpy())
+        (writer.path / "labels").mkdir(exist_ok=True)
+        np.save(writer.path / "labels" / f"{i:08d}.npy", frame.labels.numpy())
+        (writer.path / "pseudo_rgb").mkdir(exist_ok=True)
+        srgb = xyz_to_srgb(frame.xyz.permute(1, 2, 0).numpy() * display)
+        cv2.imwrite(str(writer.path / "pseudo_rgb" / f"{i:08d}.png"),
+                    cv2.cvtColor((srgb * 255 + 0.5).astype(np.uint8), cv2.COLOR_RGB2BGR))
+        if on_frame is not None:
+            on_frame()
+    # References at the frames' exposure: a 95% white tile 10 cm in front of the scope, and a capped lens.
+    white_signal = 0.95 * torch.from_numpy(lighting.white_bands()).view(16, 1, 1) * field_stop(h, w)
+    ray_cos = torch.from_numpy(_ray_cosines(k, h, w))
+    white = sensor_counts(mosaic_from_cube(white_signal * ray_cos.pow(4)), gain, rng, noise)
+    dark = sensor_counts(torch.zeros(4 * h, 4 * w), gain, rng, noise)
+    return writer.finish(white=white, dark=dark, reference_exposure_us=int(round(gain * 15)))
+
+
+def _ray_cosines(k: np.ndarray, h: int, w: int) -> np.ndarray:
+    yy, xx = np.mgrid[0:h, 0:w]
+    rays = np.stack([xx, yy, np.ones_like(xx)], -1) @ np.linalg.inv(k).T
+    return rays[..., 2] / np.linalg.norm(rays, axis=-1)
+
+
+def generate(out: str | Path, preset: str = "demo", seed: int = 0, progress: bool = True,
+             noise: bool = True) -> dict[str, Path]:
+    """Write ``out/robotic`` and ``out/invivo``, each with ``calibration/`` and ``splits/``.
+
+    Returns:
+        {"robotic": root, "invivo": root}.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {sorted(PRESETS)}")
+    p = PRESETS[preset]
+    out = Path(out)
+    roots = {"robotic": out / "robotic", "invivo": out / "invivo"}
+    total = sum(s.frames for s in p.robotic + p.invivo)
+    bar = tqdm(total=total, desc=f"synth {preset}", unit="frame", disable=not progress)
+    organs: dict[str, _Organ] = {}
+    for source, specs in (("robotic", p.robotic), ("invivo", p.invivo)):
+        root = roots[source]
+        root.mkdir(parents=True, exist_ok=True)
+        write_calibration_folder(root, CameraCalibration(camera_matrix=intrinsics(p.height, p.width)))
+        splits: dict[str, list[str]] = {"train": [], "val": [], "test": []}
+        for index, spec in enumerate(specs):
+            if spec.organ not in organs:
+                organ_seed = [seed, sum(map(ord, spec.organ)), len(organs)]
+                organs[spec.organ] = _Organ(spec.kind, int(np.random.SeedSequence(organ_seed).generate_state(1)[0]),
+                                            p.texture, breathing=0.03 if source == "invivo" else 0.0)
+            offset = 0 if source == "robotic" else 1000
+            path = write_scene(root, spec, index + offset, organs[spec.organ], p, seed, source == "robotic",
+                               noise=noise, on_frame=bar.update)
+            splits[spec.split].append(path.name)
+        for split, names in splits.items():
+            write_split(root / "splits" / f"{split}.yaml", names)
+        meta = {"generator_version": GENERATOR_VERSION, "preset": preset, "seed": seed, "noise": noise,
+                "size": [p.height, p.width], "scenes": [asdict(s) for s in specs]}
+        (root / "synth.json").write_text(json.dumps(meta, indent=1))
+    bar.close()
+    return roots
