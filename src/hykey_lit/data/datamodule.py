@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +40,9 @@ class HyKeyDataModule(L.LightningDataModule):
         radiometric: white/dark calibration to reflectance.
         num_workers: loader processes; pin_memory: None = when CUDA is available.
         seed: seeds warps, augmentations, partners and the batch draw.
+        synthetic: with no roots given, use this built-in synthetic preset (``tiny``, ``demo``, ``paper``),
+            generated once into ``cache_dir`` (default ``$HYKEY_LIT_CACHE`` or ``~/.cache/hykey_lit``).
+        synthetic_seed: seed of the synthetic dataset.
     """
 
     def __init__(
@@ -62,10 +66,21 @@ class HyKeyDataModule(L.LightningDataModule):
         num_workers: int = 2,
         pin_memory: bool | None = None,
         seed: int = 42,
+        synthetic: str | None = None,
+        synthetic_seed: int = 0,
+        cache_dir: str | None = None,
     ) -> None:
         super().__init__()
+        self._synthetic_dir: Path | None = None
         if robotic_root is None and invivo_root is None:
-            raise ValueError("HyKeyDataModule needs robotic_root, invivo_root or both")
+            if synthetic is None:
+                raise ValueError("HyKeyDataModule needs robotic_root, invivo_root or both (or synthetic: demo)")
+            from ..synth.generate import GENERATOR_VERSION
+
+            cache = Path(cache_dir or os.environ.get("HYKEY_LIT_CACHE", Path.home() / ".cache" / "hykey_lit"))
+            self._synthetic_dir = cache / f"synth-{synthetic}-seed{synthetic_seed}-v{GENERATOR_VERSION}"
+            robotic_root = str(self._synthetic_dir / "robotic")
+            invivo_root = str(self._synthetic_dir / "invivo")
         if not 0.0 <= invivo_fraction <= 1.0:
             raise ValueError(f"invivo_fraction must be in [0, 1], got {invivo_fraction}")
         self.save_hyperparameters()
@@ -74,10 +89,21 @@ class HyKeyDataModule(L.LightningDataModule):
         self._scenes: dict[tuple[str, str], list[Scene]] = {}
 
     # -- scenes ------------------------------------------------------------------------------------------
+    def prepare_data(self) -> None:
+        """Generate the synthetic dataset once (rank 0), if it is the data and not there yet."""
+        if self._synthetic_dir is None or (self._synthetic_dir / "complete").exists():
+            return
+        from ..synth import generate
+
+        print(f"generating the {self.hparams.synthetic!r} synthetic dataset into {self._synthetic_dir} (once)")
+        generate(self._synthetic_dir, self.hparams.synthetic, self.hparams.synthetic_seed)
+        (self._synthetic_dir / "complete").write_text("ok\n")
+
     def scenes(self, source: str, split: str) -> list[Scene]:
         """Opened (validated) scenes of one source and split, cached."""
         key = (source, split)
         if key not in self._scenes:
+            self.prepare_data()
             root = self.roots[source]
             names = read_splits(root, self.hparams.splits_dir)[split]
             stats = load_band_stats(self.hparams.band_stats, self.hparams.radiometric)

@@ -94,6 +94,10 @@ class HyKeyNet(nn.Module):
             raise ValueError(f"channels must be three positive widths, got {channels}")
         if implementation not in ("fast", "plain"):
             raise ValueError(f"implementation must be 'fast' or 'plain', got {implementation!r}")
+        # the constructor arguments, so that a checkpoint can rebuild the network (``hykey_lit.training``)
+        self.init_args = {"bands": bands, "channels": list(channels), "dim": dim, "units_per_stage": units_per_stage,
+                          "radius": radius, "temperature": temperature, "top_k": top_k, "mask_min": mask_min,
+                          "mask_max": mask_max}
         self.bands, self.dim = bands, dim
         self.radius, self.temperature, self.top_k = radius, temperature, top_k
         self.mask_min, self.mask_max = mask_min, mask_max

@@ -1,0 +1,36 @@
+# The default of `python -m hykey_lit.fit`: the built-in synthetic demo data, a CPU-sized HyKeyNet,
+# a few minutes on 2 CPU cores. The paper's recipe is paper.yaml.
+seed_everything: 42
+run_name: demo
+trainer:
+  accelerator: auto
+  devices: 1
+  max_epochs: 8
+  precision: 32-true
+  gradient_clip_val: 1.0
+  log_every_n_steps: 5
+  num_sanity_val_steps: 0
+  use_distributed_sampler: false   # the DataModule shards its own samplers across ranks
+model:
+  network:
+    class_path: hykey_lit.HyKeyNet
+    init_args:
+      channels: [8, 16, 32]
+      dim: 32
+  weights: {pk: 0.5, rp: 1.0, rel: 1.0, desc: 5.0, epi: 0.25}
+  epi_warmup_epochs: 3
+  top_k: 150
+  eval_top_k: 300
+  lr: 0.001
+  warmup_steps: 40
+  image_log_every_n_steps: 100
+data:
+  synthetic: demo
+  batch_size: 6
+  frames_per_epoch: 240
+  val_frames: 24
+  test_frames: 60
+  partner_stride: 6
+  partner_max_offset: 18
+  eval_partner_offset: 10
+  num_workers: 2

@@ -1,0 +1,162 @@
+"""``python -m hykey_lit.fit``: train, then test the best checkpoint and print the test table.
+
+With no arguments it runs ``configs/demo.yaml``: the built-in synthetic data (generated once into a cache
+folder), a CPU-sized network, a few minutes on a laptop, W&B offline. ``--config paper.yaml`` (a packaged
+config name or any path) runs the paper's recipe. Every option can be overridden (``--model.weights.epi 0``,
+``--data.batch_size 8``); ``--print_config`` shows the resolved configuration.
+
+All outputs of a run go under ``<runs_dir>/<run_name>/``: checkpoints (best k by ``val/score`` and
+``last.ckpt``), the resolved config, the W&B offline run, CSV logs and the test metrics table.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from lightning.pytorch import Trainer
+from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, ModelCheckpoint
+from lightning.pytorch.cli import LightningCLI
+from lightning.pytorch.loggers import CSVLogger, WandbLogger
+
+from .data import HyKeyDataModule
+from .training import HyKeyLitModule
+
+
+def packaged_config(name: str) -> str:
+    """Path of a packaged config (``demo``, ``paper``, ``tiny``); other names are returned unchanged."""
+    stem = name[:-5] if name.endswith(".yaml") else name
+    candidate = resources.files("hykey_lit.configs").joinpath(f"{stem}.yaml")
+    return str(candidate) if not Path(name).exists() and candidate.is_file() else name
+
+
+def wandb_mode() -> str:
+    """``WANDB_MODE`` if set; online when the user is logged in (an API key is configured); else offline."""
+    if os.environ.get("WANDB_MODE"):
+        return os.environ["WANDB_MODE"]
+    if os.environ.get("WANDB_API_KEY"):
+        return "online"
+    netrc = Path.home() / ".netrc"
+    if netrc.exists() and "api.wandb.ai" in netrc.read_text(errors="ignore"):
+        return "online"
+    return "offline"
+
+
+def git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).parent)
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+class HyKeyCLI(LightningCLI):
+    """LightningCLI with run folders, W&B + CSV loggers and the checkpoint callbacks built in."""
+
+    def add_arguments_to_parser(self, parser: Any) -> None:
+        parser.add_argument("--run_name", default="demo", help="outputs go to <runs_dir>/<run_name>/")
+        parser.add_argument("--runs_dir", default="runs")
+        parser.add_argument("--ckpt_path", default=None,
+                            help="resume: a checkpoint path, or 'last' for <run>/checkpoints/last.ckpt")
+        parser.add_argument("--test", default=True, type=bool, help="test the best checkpoint after fitting")
+        parser.add_argument("--checkpoint.save_top_k", default=3, type=int)
+        parser.add_argument("--early_stopping_patience", default=None, type=int,
+                            help="stop after this many validations without val/score improving")
+        parser.add_argument("--wandb.project", default="hykey")
+        parser.add_argument("--wandb.group", default=None, type=str | None)
+        parser.add_argument("--wandb.tags", default=[], type=list[str])
+        parser.add_argument("--wandb.job_type", default="train")
+        parser.add_argument("--wandb.enabled", default=True, type=bool)
+
+    @property
+    def run_dir(self) -> Path:
+        return Path(self.config["runs_dir"]) / self.config["run_name"]
+
+    def instantiate_trainer(self, **kwargs: Any) -> Trainer:
+        run_dir = self.run_dir
+        run_dir.mkdir(parents=True, exist_ok=True)
+        cfg = self.config
+        loggers: list[Any] = [CSVLogger(str(run_dir), name="csv", version="")]
+        if cfg["wandb"]["enabled"]:
+            mode = wandb_mode()
+            wandb = WandbLogger(project=cfg["wandb"]["project"], name=cfg["run_name"], save_dir=str(run_dir),
+                                group=cfg["wandb"]["group"], tags=list(cfg["wandb"]["tags"]),
+                                job_type=cfg["wandb"]["job_type"], offline=mode == "offline",
+                                mode=None if mode == "offline" else mode)
+            loggers.append(wandb)
+        callbacks: list[Any] = [
+            ModelCheckpoint(dirpath=str(run_dir / "checkpoints"), monitor="val/score", mode="max",
+                            save_top_k=cfg["checkpoint"]["save_top_k"], save_last=True,
+                            filename="epoch{epoch:03d}-score{val/score:.4f}", auto_insert_metric_name=False),
+            LearningRateMonitor(logging_interval="step"),
+        ]
+        if cfg["early_stopping_patience"] is not None:
+            callbacks.append(EarlyStopping(monitor="val/score", mode="max", patience=cfg["early_stopping_patience"],
+                                           min_delta=0.001))
+        trainer_config = {**self._get(self.config_init, "trainer", default={}), **kwargs}
+        if trainer_config.get("logger") is not False:
+            trainer_config["logger"] = loggers
+        trainer_config.setdefault("default_root_dir", str(run_dir))
+        trainer_config["default_root_dir"] = str(run_dir)
+        extra = [self._get(self.config_init, c) for c in self._parser(self.subcommand).callback_keys]
+        return self._instantiate_trainer(trainer_config, extra + callbacks)
+
+
+def _print_table(metrics: dict[str, float], path: Path) -> None:
+    rows = [(k, v) for k, v in sorted(metrics.items()) if not k.endswith("pairs")]
+    width = max(len(k) for k, _ in rows) if rows else 10
+    lines = [f"| {'metric'.ljust(width)} | value  |", f"|{'-' * (width + 2)}|--------|"]
+    lines += [f"| {k.ljust(width)} | {v:.4f} |" for k, v in rows]
+    table = "\n".join(lines)
+    print(table)
+    path.write_text(table + "\n")
+
+
+def main(args: list[str] | None = None) -> dict[str, float] | None:
+    argv = list(sys.argv[1:] if args is None else args)
+    if not any(a == "--config" or a.startswith("--config=") for a in argv) and not any(
+            a in ("-h", "--help") for a in argv):
+        argv = ["--config", packaged_config("demo")] + argv
+    argv = [packaged_config(a) if i > 0 and argv[i - 1] == "--config" else a for i, a in enumerate(argv)]
+    cli = HyKeyCLI(HyKeyLitModule, HyKeyDataModule, run=False, args=argv, save_config_kwargs={"overwrite": True},
+                   parser_kwargs={"prog": "python -m hykey_lit.fit"})
+    run_dir = cli.run_dir
+    for logger in cli.trainer.loggers:
+        if isinstance(logger, WandbLogger):
+            logger.experiment.config.update({"config": json.loads(json.dumps(cli.config.as_dict(), default=str)),
+                                             "git_commit": git_commit()}, allow_val_change=True)
+    ckpt_path = cli.config["ckpt_path"]
+    if ckpt_path == "last":
+        ckpt_path = str(run_dir / "checkpoints" / "last.ckpt")
+        if not Path(ckpt_path).exists():
+            raise SystemExit(f"--ckpt_path last: no {ckpt_path} to resume from")
+    cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt_path)
+    results = None
+    if cli.config["test"] and not cli.trainer.fast_dev_run:
+        callback = cli.trainer.checkpoint_callback
+        best = callback.best_model_path if callback is not None and callback.best_model_path else None
+        cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best)
+        results = getattr(cli.model, "test_results", None)
+        if results:
+            (run_dir / "test_metrics.json").write_text(json.dumps(results, indent=1))
+            print(f"\ntest metrics of {best or 'the final weights'}:")
+            _print_table(results, run_dir / "test_metrics.md")
+    for logger in cli.trainer.loggers:
+        if isinstance(logger, WandbLogger):
+            import wandb
+
+            run_path = Path(wandb.run.dir).parent if wandb.run is not None else run_dir / "wandb"
+            wandb.finish()
+            print(f"\nW&B run: {run_path}\n  upload it with: wandb sync {run_path}")
+    print(f"run folder: {run_dir}")
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,81 @@
+"""Ground-truth correspondences between two keypoint sets under a homography (SPEC Part B 5.2), batched."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from ..data.homography import warp_points
+
+
+@dataclass
+class PlanarCorrespondences:
+    """For B pairs of K0 and K1 points.
+
+    Attributes:
+        warped01: (B, K0, 2) points of view 0 mapped into view 1 (with gradient).
+        warped10: (B, K1, 2) points of view 1 mapped into view 0.
+        inside0, inside1: (B, K0), (B, K1) valid points whose warp lands in the other image.
+        distance: (B, K0, K1) symmetric L2 reprojection distance, inf where either point is not ``inside``.
+        distance_l1: (B, K0, K1) the L1 analogue (with gradient), for the reprojection loss.
+        matches: (B, K0, K1) bool mutual nearest neighbours with distance < threshold.
+        nn01: (B, K0) index of the nearest inside point of view 1 to each warped point of view 0.
+        nn10: (B, K1) likewise.
+    """
+
+    warped01: Tensor
+    warped10: Tensor
+    inside0: Tensor
+    inside1: Tensor
+    distance: Tensor
+    distance_l1: Tensor
+    matches: Tensor
+    nn01: Tensor
+    nn10: Tensor
+
+
+def _in_image(points: Tensor, height: int, width: int) -> Tensor:
+    x, y = points[..., 0], points[..., 1]
+    return (x >= 0) & (x <= width - 1) & (y >= 0) & (y <= height - 1)
+
+
+def mutual_nearest(distance: Tensor, threshold: float = float("inf")) -> Tensor:
+    """(B, N, M) distances -> (B, N, M) bool mutual nearest neighbours below ``threshold``."""
+    if distance.shape[-1] == 0 or distance.shape[-2] == 0:
+        return torch.zeros_like(distance, dtype=torch.bool)
+    row = distance.argmin(dim=2, keepdim=True)
+    col = distance.argmin(dim=1, keepdim=True)
+    is_row_min = torch.zeros_like(distance, dtype=torch.bool).scatter_(2, row, True)
+    is_col_min = torch.zeros_like(distance, dtype=torch.bool).scatter_(1, col, True)
+    return is_row_min & is_col_min & (distance < threshold)
+
+
+def planar_correspondences(points0: Tensor, valid0: Tensor, points1: Tensor, valid1: Tensor, h01: Tensor,
+                           size: tuple[int, int], threshold: float = 5.0) -> PlanarCorrespondences:
+    """Correspondences of two keypoint sets under H_01 (pixel x of view 0 -> H x in view 1).
+
+    Args:
+        points0, points1: (B, K0, 2), (B, K1, 2) pixels.
+        valid0, valid1: (B, K0), (B, K1) bool.
+        h01: (B, 3, 3).
+        size: (H, W) of both images.
+        threshold: ground-truth match distance in px (paper: 5).
+    """
+    h, w = size
+    warped01 = warp_points(points0, h01)
+    warped10 = warp_points(points1, torch.linalg.inv(h01.double()).to(h01.dtype))
+    inside0 = valid0 & _in_image(warped01, h, w)
+    inside1 = valid1 & _in_image(warped10, h, w)
+    diff0 = points0.unsqueeze(2) - warped10.unsqueeze(1)  # (B, K0, K1, 2) in view 0
+    diff1 = warped01.unsqueeze(2) - points1.unsqueeze(1)  # in view 1
+    pair_ok = inside0.unsqueeze(2) & inside1.unsqueeze(1)
+    distance_l1 = 0.5 * (diff0.abs().sum(-1) + diff1.abs().sum(-1))
+    with torch.no_grad():
+        distance = 0.5 * (diff0.norm(dim=-1) + diff1.norm(dim=-1))
+        distance = distance.masked_fill(~pair_ok, float("inf"))
+        matches = mutual_nearest(distance, threshold) & pair_ok
+        nn01 = distance.argmin(dim=2) if distance.shape[2] else torch.zeros_like(valid0, dtype=torch.long)
+        nn10 = distance.argmin(dim=1) if distance.shape[1] else torch.zeros_like(valid1, dtype=torch.long)
+    return PlanarCorrespondences(warped01, warped10, inside0, inside1, distance, distance_l1, matches, nn01, nn10)

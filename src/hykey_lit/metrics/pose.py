@@ -1,0 +1,85 @@
+"""Relative pose from matches and its error (SPEC Part B 6.2, Part C 5): essential matrix by OpenCV's
+USAC_MAGSAC on normalised coordinates, recoverPose, error max(R_err, folded t_err); a failure is 180 deg."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import cv2
+import numpy as np
+import torch
+from torch import Tensor
+from torchmetrics import Metric
+from torchmetrics.utilities import dim_zero_cat
+
+from .auc import pose_auc
+
+POSE_THRESHOLDS = (5.0, 10.0, 20.0)
+FAILURE_DEG = 180.0
+
+
+def estimate_relative_pose(m0: np.ndarray, m2: np.ndarray, k0: np.ndarray, k2: np.ndarray,
+                           threshold_px: float = 1.0, confidence: float = 0.99999
+                           ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(R, unit t) with X2 = R X0 + s t from (N, 2) pixel matches, or None when estimation fails."""
+    if len(m0) < 5:
+        return None
+    n0 = (m0 - k0[[0, 1], [2, 2]]) / k0[[0, 1], [0, 1]]
+    n2 = (m2 - k2[[0, 1], [2, 2]]) / k2[[0, 1], [0, 1]]
+    # the SuperGlue convention the reference inherited: 1 px over the mean of the focal lengths
+    thresh = threshold_px / np.mean([k0[0, 0], k2[1, 1], k0[0, 0], k2[1, 1]])
+    try:
+        e, mask = cv2.findEssentialMat(n0, n2, np.eye(3), method=cv2.USAC_MAGSAC, prob=confidence,
+                                       threshold=thresh)
+    except cv2.error:
+        return None
+    if e is None or mask is None:
+        return None
+    best, best_inliers = None, -1
+    for candidate in np.split(e, len(e) // 3):
+        inliers, r, t, _ = cv2.recoverPose(candidate, n0, n2, np.eye(3), 1e9, mask=mask.copy())
+        if inliers > best_inliers:
+            best, best_inliers = (r, t[:, 0]), inliers
+    return best
+
+
+def pose_error(r: np.ndarray, t: np.ndarray, r_gt: np.ndarray, t_gt: np.ndarray) -> float:
+    """max(rotation error, translation-direction error folded to [0, 90]) in degrees."""
+    cos_r = np.clip((np.trace(r @ r_gt.T) - 1) / 2, -1, 1)
+    r_err = np.degrees(np.arccos(cos_r))
+    cos_t = np.dot(t, t_gt) / max(np.linalg.norm(t) * np.linalg.norm(t_gt), 1e-12)
+    t_err = np.degrees(np.arccos(np.clip(cos_t, -1, 1)))
+    return float(max(r_err, min(t_err, 180 - t_err)))
+
+
+def pair_pose_error(m0: np.ndarray, m2: np.ndarray, k0: np.ndarray, k2: np.ndarray, r_gt: np.ndarray,
+                    t_gt: np.ndarray) -> float:
+    """Pose error of one pair; failures (too few matches, no pose, |t_gt| < 1e-6) give 180 deg."""
+    if np.linalg.norm(t_gt) < 1e-6:
+        return FAILURE_DEG
+    pose = estimate_relative_pose(m0, m2, k0, k2)
+    return FAILURE_DEG if pose is None else pose_error(pose[0], pose[1], r_gt, t_gt)
+
+
+class PoseMetrics(Metric):
+    """mAA@tau = fraction of all pairs (failures included) with error <= tau, and the integrated AUC."""
+
+    full_state_update = False
+
+    def __init__(self, thresholds: Sequence[float] = POSE_THRESHOLDS) -> None:
+        super().__init__()
+        self.thresholds = tuple(float(t) for t in thresholds)
+        self.add_state("errors", default=[], dist_reduce_fx="cat")
+
+    def update(self, errors: Tensor | Sequence[float]) -> None:
+        self.errors.append(torch.as_tensor(errors, dtype=torch.float64, device=self.device).reshape(-1))
+
+    def compute(self) -> dict[str, Tensor]:
+        errors = dim_zero_cat(self.errors) if self.errors else torch.zeros(0, dtype=torch.float64)
+        e = errors.cpu().numpy()
+        out: dict[str, Tensor] = {"pairs": torch.tensor(float(len(e)), dtype=torch.float64)}
+        for t in self.thresholds:
+            out[f"maa@{t:g}"] = torch.tensor(float((e <= t).mean()) if len(e) else 0.0, dtype=torch.float64)
+            out[f"auc@{t:g}"] = torch.tensor(pose_auc(e, t), dtype=torch.float64)
+        out["failures"] = torch.tensor(float((e >= FAILURE_DEG).sum()), dtype=torch.float64)
+        return out

@@ -1,0 +1,248 @@
+"""HyKeyLitModule: one batched forward over every view, the weighted loss terms, validation metrics."""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import time
+from typing import Any
+
+import lightning as L
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
+from ..metrics import PlanarMetrics, PoseMetrics, mutual_nearest_matches, pair_pose_error
+from ..models import HyKeyNet
+
+
+def network_spec(network: nn.Module) -> dict[str, Any]:
+    """class_path + init_args of a network, stored in checkpoints so that they rebuild it."""
+    cls = type(network)
+    return {"class_path": f"{cls.__module__}.{cls.__qualname__}", "init_args": dict(getattr(network, "init_args", {}))}
+
+
+def build_network(spec: dict[str, Any]) -> nn.Module:
+    module, _, name = spec["class_path"].rpartition(".")
+    return getattr(importlib.import_module(module), name)(**spec.get("init_args", {}))
+
+
+def _split(outputs: dict[str, Tensor], sizes: list[int]) -> list[dict[str, Tensor]]:
+    parts = {k: torch.split(v, sizes) for k, v in outputs.items()}
+    return [{k: parts[k][i] for k in parts} for i in range(len(sizes))]
+
+
+class HyKeyLitModule(L.LightningModule):
+    """Trains a detector-descriptor network with HyKey's loss terms.
+
+    Args:
+        network: any module with HyKeyNet's interface (default ``HyKeyNet()``, the paper configuration).
+        weights: loss weights by term name (pk, rp, rel, desc, epi); a weight of 0 switches a term off and
+            it is not computed. Missing names take the paper's weights (0.5, 1, 1, 5, 0.25).
+        epi_warmup_epochs: epochs before the epipolar term switches on (paper: 5); ``null`` = never (noPE).
+        epi_ramp_epochs: ramp the epipolar weight linearly over this many epochs after the warm-up (0 = step).
+        top_k: detections per image in training (paper 400); as many random points are added when
+            ``random_points`` is on.
+        eval_top_k: keypoints per image in validation and test (paper evaluation: 1024).
+        gt_threshold: ground-truth match distance in px (5).
+        lr, weight_decay, warmup_steps: Adam with coupled L2 (the reference's 1e-4) and a linear warm-up.
+        init_from: a checkpoint to start from (shape-matching weights only; the two-stage recipe).
+        max_nonfinite_in_a_row: a NaN/inf loss skips its step; this many in a row stop the run.
+        image_log_every_n_steps: log match figures to the logger every N training steps (0 = never).
+    """
+
+    def __init__(
+        self,
+        network: nn.Module | None = None,
+        weights: dict[str, float] | None = None,
+        epi_warmup_epochs: float | None = 5,
+        epi_ramp_epochs: float = 0.0,
+        top_k: int = 400,
+        random_points: bool = True,
+        eval_top_k: int = 1024,
+        gt_threshold: float = 5.0,
+        lr: float = 3e-4,
+        weight_decay: float = 1e-4,
+        warmup_steps: int = 500,
+        init_from: str | None = None,
+        max_nonfinite_in_a_row: int = 5,
+        image_log_every_n_steps: int = 0,
+    ) -> None:
+        super().__init__()
+        self.network = network if network is not None else HyKeyNet()
+        unknown = set(weights or {}) - set(LOSS_TERMS)
+        if unknown:
+            raise ValueError(f"unknown loss terms {sorted(unknown)}; the terms are {sorted(LOSS_TERMS)}")
+        self.weights = {**PAPER_WEIGHTS, **(weights or {})}
+        self.schedule = EpipolarSchedule(self.weights["epi"], epi_warmup_epochs, epi_ramp_epochs)
+        self.terms = nn.ModuleDict({name: cls() for name, cls in LOSS_TERMS.items()})
+        self.save_hyperparameters(ignore=["network"])
+        self.hparams["network_spec"] = network_spec(self.network)
+        self.val_planar, self.val_pose = PlanarMetrics(), PoseMetrics()
+        self.test_planar, self.test_pose = PlanarMetrics(), PoseMetrics()
+        self._nonfinite_in_a_row = 0
+        self.nonfinite_steps = 0
+        self._last_step_time: float | None = None
+        if init_from:
+            self.load_network_weights(init_from)
+
+    # -- setup -------------------------------------------------------------------------------------------
+    @classmethod
+    def from_checkpoint(cls, path: str, map_location: str | torch.device = "cpu") -> HyKeyLitModule:
+        """Rebuild the module (and its network) from a checkpoint of ``fit``."""
+        ckpt = torch.load(path, map_location=map_location, weights_only=False)
+        hp = dict(ckpt["hyper_parameters"])
+        network = build_network(hp.pop("network_spec"))
+        accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "network", "init_from"}
+        module = cls(network=network, **{k: v for k, v in hp.items() if k in accepted})
+        module.load_state_dict(ckpt["state_dict"])
+        return module
+
+    def load_network_weights(self, path: str) -> None:
+        """Copy the shape-matching network weights of a checkpoint (missing/extra keys are reported)."""
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+        state = {k.removeprefix("network."): v for k, v in ckpt.get("state_dict", ckpt).items()
+                 if k.startswith("network.") or "state_dict" not in ckpt}
+        own = self.network.state_dict()
+        matching = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+        self.network.load_state_dict(matching, strict=False)
+        skipped = len(own) - len(matching)
+        kept = f", kept {skipped} as initialised" if skipped else ""
+        print(f"init_from {path}: loaded {len(matching)} tensors{kept}")
+
+    def configure_optimizers(self) -> dict[str, Any]:
+        optimizer = torch.optim.Adam(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
+        warmup = max(1, self.hparams.warmup_steps)
+        scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda step: min(1.0, (step + 1) / warmup))
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}
+
+    # -- training ----------------------------------------------------------------------------------------
+    def epi_weight(self) -> float:
+        batches = self.trainer.num_training_batches if self._trainer is not None else float("inf")
+        progress = self.trainer.fit_loop.epoch_loop.batch_progress.current.ready if self._trainer is not None else 0
+        fraction = progress / batches if batches and batches != float("inf") else 0.0
+        return self.schedule(self.current_epoch + min(fraction, 1.0))
+
+    def compute_losses(self, batch: dict[str, Any], epi_weight: float) -> dict[str, Tensor]:
+        """Every active term's value; the forward pass covers I0, I1 and (when the epipolar term is on) I2."""
+        image0, image1 = batch["image0"], batch["image1"]
+        rows2 = batch["index2"]
+        use_epi = epi_weight > 0 and rows2.numel() > 0 and "image2" in batch
+        views = [image0, image1] + ([batch["image2"]] if use_epi else [])
+        outputs = _split(self.network(torch.cat(views)), [v.shape[0] for v in views])
+        hp = self.hparams
+        n_random = hp.top_k if hp.random_points else 0
+        radius = getattr(self.network, "radius", 2)
+        temperature = getattr(self.network, "temperature", 0.1)
+        kps0 = training_keypoints(outputs[0], hp.top_k, n_random, radius, temperature)
+        kps1 = training_keypoints(outputs[1], hp.top_k, n_random, radius, temperature)
+        ctx = LossContext(kps0, kps1, outputs[0]["scores"], outputs[1]["scores"], batch["H_01"], hp.gt_threshold)
+        if use_epi:
+            ctx.epi_keypoints0 = kps0.index(rows2.to(image0.device)).only_detected()
+            ctx.keypoints2 = training_keypoints(outputs[2], hp.top_k, 0, radius, temperature)
+            ctx.K0, ctx.K2, ctx.R_02, ctx.t_02 = batch["K0"], batch["K2"], batch["R_02"], batch["t_02"]
+        weights = {**self.weights, "epi": epi_weight if use_epi else 0.0}
+        return {name: term(ctx) for name, term in self.terms.items() if weights[name] > 0}
+
+    def training_step(self, batch: dict[str, Any], batch_idx: int) -> Tensor | None:
+        epi_weight = self.epi_weight()
+        losses = self.compute_losses(batch, epi_weight)
+        weights = {**self.weights, "epi": epi_weight}
+        total = sum(weights[name] * value for name, value in losses.items())
+        bsz = batch["image0"].shape[0]
+        if not isinstance(total, Tensor) or not torch.isfinite(total):
+            return self._skip_nonfinite(losses)
+        self._nonfinite_in_a_row = 0
+        self.log("train/loss", total, prog_bar=True, batch_size=bsz)
+        for name, value in losses.items():
+            self.log(f"train/loss/{name}", value, batch_size=bsz)
+        self.log("train/weight/epi", epi_weight, batch_size=bsz)
+        now = time.perf_counter()
+        if self._last_step_time is not None:
+            self.log("train/samples_per_sec", bsz / max(now - self._last_step_time, 1e-9), batch_size=bsz)
+        self._last_step_time = now
+        every = self.hparams.image_log_every_n_steps
+        if every and self.global_step % every == 0 and self.global_rank == 0:
+            self._log_images(batch)
+        return total
+
+    def _skip_nonfinite(self, losses: dict[str, Tensor]) -> None:
+        self._nonfinite_in_a_row += 1
+        self.nonfinite_steps += 1
+        self.log("train/nonfinite_steps", float(self.nonfinite_steps))
+        bad = [n for n, v in losses.items() if not torch.isfinite(v)]
+        if self._nonfinite_in_a_row >= self.hparams.max_nonfinite_in_a_row:
+            raise RuntimeError(
+                f"the loss was NaN or infinite for {self._nonfinite_in_a_row} steps in a row (terms: {bad}) at "
+                f"global step {self.global_step}; lower model.lr, check the data (python -m hykey_lit.synth "
+                "--report / open_scene), or use trainer.precision 32-true")
+        print(f"warning: non-finite loss (terms {bad}) at step {self.global_step}: step skipped")
+        return None
+
+    # -- validation and test -----------------------------------------------------------------------------
+    def _evaluate_batch(self, batch: dict[str, Any], planar: PlanarMetrics, pose: PoseMetrics) -> None:
+        top_k = self.hparams.eval_top_k
+        views = [batch["image0"], batch["image1"]] + ([batch["image2"]] if batch["index2"].numel() else [])
+        outputs = self.network(torch.cat(views))
+        found = self.network.extract(outputs, top_k)
+        b = batch["image0"].shape[0]
+        size = (batch["image0"].shape[-2], batch["image0"].shape[-1])
+        for i in range(b):
+            f0, f1 = found[i], found[b + i]
+            planar.update(f0["keypoints"], f0["descriptors"], f1["keypoints"], f1["descriptors"],
+                          batch["H_01"][i], size)
+        errors = []
+        for j, row in enumerate(batch["index2"].tolist()):
+            f0, f2 = found[row], found[2 * b + j]
+            m = mutual_nearest_matches(f0["descriptors"], f2["descriptors"]).cpu().numpy()
+            k0, k2 = f0["keypoints"].cpu().double().numpy(), f2["keypoints"].cpu().double().numpy()
+            errors.append(pair_pose_error(k0[m[:, 0]], k2[m[:, 1]], batch["K0"][j].double().cpu().numpy(),
+                                          batch["K2"][j].double().cpu().numpy(),
+                                          batch["R_02"][j].double().cpu().numpy(),
+                                          batch["t_02"][j].double().cpu().numpy()))
+        if errors:
+            pose.update(errors)
+
+    def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        self._evaluate_batch(batch, self.val_planar, self.val_pose)
+
+    def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
+        self._evaluate_batch(batch, self.test_planar, self.test_pose)
+
+    def _log_metrics(self, stage: str, planar: PlanarMetrics, pose: PoseMetrics) -> dict[str, float]:
+        values = {f"{stage}/planar/{k}": float(v) for k, v in planar.compute().items()}
+        pose_values = pose.compute()
+        values.update({f"{stage}/pose/{k}": float(v) for k, v in pose_values.items()})
+        parts = [values[f"{stage}/planar/{k}@3"] for k in ("rep", "ms", "mma", "mha")]
+        if float(pose_values["pairs"]) > 0:
+            parts.append(values[f"{stage}/pose/maa@10"])  # failures count as failures (SPEC Part C 2)
+        values[f"{stage}/score"] = float(np.mean(parts))
+        self.log_dict(values, sync_dist=False)
+        planar.reset()
+        pose.reset()
+        return values
+
+    def on_validation_epoch_end(self) -> None:
+        self._log_metrics("val", self.val_planar, self.val_pose)
+
+    def on_test_epoch_end(self) -> None:
+        self.test_results = self._log_metrics("test", self.test_planar, self.test_pose)
+
+    # -- images ------------------------------------------------------------------------------------------
+    def _log_images(self, batch: dict[str, Any]) -> None:
+        from lightning.pytorch.loggers import WandbLogger
+
+        loggers = [lg for lg in self.loggers if isinstance(lg, WandbLogger)]
+        if not loggers:
+            return
+        from .figures import training_figures
+
+        with torch.no_grad():
+            was_training = self.network.training
+            self.network.eval()
+            images = training_figures(self.network, batch, self.hparams.eval_top_k)
+            self.network.train(was_training)
+        for logger in loggers:
+            for key, image in images.items():
+                logger.log_image(key=f"train/{key}", images=[image], step=self.global_step)

@@ -1,0 +1,87 @@
+"""Figures any part can call: pseudo-RGB, matches, epipolar lines. They return RGB uint8 arrays (for W&B and
+PNG files) and never open a window."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .data.bands import PSEUDO_RGB_BANDS
+
+
+def pseudo_rgb(cube: torch.Tensor | np.ndarray) -> np.ndarray:
+    """(16, H, W) -> (H, W, 3) uint8 from bands 597/532/459 nm as R/G/B, min-max per image (SPEC Part B 7)."""
+    c = cube.detach().float().cpu().numpy() if isinstance(cube, torch.Tensor) else np.asarray(cube, np.float32)
+    rgb = c[list(PSEUDO_RGB_BANDS)].transpose(1, 2, 0)
+    lo, hi = float(rgb.min()), float(rgb.max())
+    return ((rgb - lo) / max(hi - lo, 1e-8) * 255).astype(np.uint8)
+
+
+def _figure_to_array(fig) -> np.ndarray:  # noqa: ANN001
+    fig.canvas.draw()
+    image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return image
+
+
+def plot_matches(image0: np.ndarray, image1: np.ndarray, points0: np.ndarray, points1: np.ndarray,
+                 colours: np.ndarray | str = "lime", title: str = "", path: str | None = None,
+                 keypoints0: np.ndarray | None = None, keypoints1: np.ndarray | None = None,
+                 lines1: np.ndarray | None = None) -> np.ndarray:
+    """Side-by-side images with a line per match.
+
+    Args:
+        image0, image1: (H, W, 3) uint8.
+        points0, points1: (N, 2) matched pixels.
+        colours: one colour, or (N, 3) RGB in [0, 1] per match.
+        keypoints0, keypoints1: optional (K, 2) detections drawn as small dots.
+        lines1: optional (L, 3) epipolar lines a x + b y + c = 0 in image 1.
+        path: also save the figure there (PNG).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    h, w = image0.shape[:2]
+    canvas = np.concatenate([image0, np.zeros((h, max(4, w // 50), 3), np.uint8), image1], axis=1)
+    offset = w + max(4, w // 50)
+    fig = plt.figure(figsize=(14, 7 * h / max(canvas.shape[1] / 2, 1)), dpi=100)
+    ax = fig.add_axes([0, 0, 1, 0.93])
+    ax.imshow(canvas)
+    for kps, dx in ((keypoints0, 0), (keypoints1, offset)):
+        if kps is not None and len(kps):
+            ax.scatter(kps[:, 0] + dx, kps[:, 1], s=2, c="yellow", alpha=0.6, linewidths=0)
+    if len(points0):
+        segments = np.stack([points0, points1 + [offset, 0]], axis=1)
+        from matplotlib.collections import LineCollection
+
+        ax.add_collection(LineCollection(segments, colors=colours, linewidths=0.8, alpha=0.85))
+        ax.scatter(points0[:, 0], points0[:, 1], s=4, c=colours if not isinstance(colours, str) else colours)
+        ax.scatter(points1[:, 0] + offset, points1[:, 1], s=4, c=colours if not isinstance(colours, str) else colours)
+    if lines1 is not None:
+        xs = np.array([0, w - 1], dtype=np.float64)
+        for a, b, c in lines1:
+            if abs(b) > 1e-9:
+                ax.plot(xs + offset, -(a * xs + c) / b, color="cyan", linewidth=0.7)
+    ax.set_xlim(0, canvas.shape[1])
+    ax.set_ylim(h, 0)
+    ax.axis("off")
+    fig.suptitle(title, fontsize=11)
+    if path is not None:
+        fig.savefig(path, dpi=150, bbox_inches="tight")
+    return _figure_to_array(fig)
+
+
+def correctness_colours(errors: np.ndarray, threshold: float) -> np.ndarray:
+    """Green for errors within ``threshold``, red beyond (N, 3)."""
+    good = np.asarray(errors) <= threshold
+    return np.where(good[:, None], [[0.1, 0.9, 0.1]], [[0.95, 0.1, 0.1]])
+
+
+def error_colours(errors: np.ndarray, max_error: float) -> np.ndarray:
+    """Green (0) to red (>= max_error), e.g. for Sampson errors of real pairs (N, 3)."""
+    t = np.clip(np.asarray(errors, dtype=np.float64) / max_error, 0, 1)[:, None]
+    return (1 - t) * np.array([[0.1, 0.9, 0.1]]) + t * np.array([[0.95, 0.1, 0.1]])

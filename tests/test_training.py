@@ -1,0 +1,107 @@
+"""HyKeyLitModule and `python -m hykey_lit.fit` on the tiny synthetic data."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+import torch
+
+from hykey_lit import HyKeyNet
+from hykey_lit.data import HyKeyDataModule
+from hykey_lit.fit import main as fit_main
+from hykey_lit.training import HyKeyLitModule
+
+
+@pytest.fixture(scope="module")
+def batch(tiny_data: dict) -> dict:
+    dm = HyKeyDataModule(robotic_root=str(tiny_data["robotic"]), invivo_root=str(tiny_data["invivo"]),
+                         batch_size=4, frames_per_epoch=4, num_workers=0, partner_stride=2, partner_max_offset=6)
+    return next(iter(dm.train_dataloader()))
+
+
+def small_module(**kwargs) -> HyKeyLitModule:
+    torch.manual_seed(0)
+    return HyKeyLitModule(network=HyKeyNet(channels=(4, 8, 8), dim=8), top_k=32, **kwargs)
+
+
+def test_every_term_sends_gradient_to_the_network(batch: dict) -> None:
+    module = small_module()
+    names = ["pk", "rp", "rel", "desc", "epi"]
+    for name in names:
+        module.zero_grad()
+        losses = module.compute_losses(batch, epi_weight=0.25)
+        assert set(losses) == set(names)
+        assert torch.isfinite(losses[name]), name
+        losses[name].backward()
+        grads = [p.grad for p in module.network.parameters() if p.grad is not None]
+        assert grads and sum(float(g.abs().sum()) for g in grads) > 0, name
+        # every term reaches the encoder, through the head
+        assert module.network.stages[0].units[0].conv.weight.grad.abs().sum() > 0, name
+
+
+def test_zero_weight_removes_the_term_and_the_second_view(batch: dict) -> None:
+    module = small_module(weights={"rp": 0.0})
+    seen = []
+    module.network.register_forward_hook(lambda m, i, o: seen.append(i[0].shape[0]))
+    losses = module.compute_losses(batch, epi_weight=0.0)
+    assert "rp" not in losses and "epi" not in losses and "desc" in losses
+    assert seen == [2 * batch["image0"].shape[0]]  # I0 and I1 only while the epipolar term is off
+    module.compute_losses(batch, epi_weight=0.25)
+    assert seen[-1] == 2 * batch["image0"].shape[0] + batch["index2"].numel()
+
+
+def test_unknown_term_is_an_error() -> None:
+    with pytest.raises(ValueError, match="unknown loss terms"):
+        small_module(weights={"peak": 1.0})
+
+
+def test_nonfinite_loss_skips_the_step_then_stops(batch: dict, monkeypatch: pytest.MonkeyPatch) -> None:
+    module = small_module(max_nonfinite_in_a_row=3)
+    monkeypatch.setattr(module, "epi_weight", lambda: 0.0)
+    monkeypatch.setattr(module, "log", lambda *a, **k: None)
+    monkeypatch.setattr(module.terms["desc"], "forward", lambda ctx: torch.tensor(float("nan")))
+    assert module.training_step(batch, 0) is None and module.training_step(batch, 1) is None
+    with pytest.raises(RuntimeError, match="NaN or infinite for 3 steps in a row"):
+        module.training_step(batch, 2)
+    assert module.nonfinite_steps == 3
+
+
+def _fit_args(tiny_data: dict, runs: Path, *extra: str) -> list[str]:
+    return ["--config", "tiny", "--runs_dir", str(runs), "--wandb.enabled", "false",
+            "--data.robotic_root", str(tiny_data["robotic"]), "--data.invivo_root", str(tiny_data["invivo"]),
+            *extra]
+
+
+def test_fast_dev_run_through_the_cli(tiny_data: dict, tmp_path: Path) -> None:
+    fit_main(_fit_args(tiny_data, tmp_path, "--trainer.fast_dev_run", "true"))
+
+
+def test_weight_zero_is_absent_from_the_logs(tiny_data: dict, tmp_path: Path) -> None:
+    fit_main(_fit_args(tiny_data, tmp_path, "--model.weights", "{rp: 0.0}", "--test", "false"))
+    with open(tmp_path / "tiny" / "csv" / "metrics.csv") as f:
+        columns = next(csv.reader(f))
+    assert "train/loss/desc" in columns and "train/loss/epi" in columns
+    assert "train/loss/rp" not in columns
+    assert "val/score" in columns
+
+
+def test_resume_from_last_checkpoint_continues_the_step_count(tiny_data: dict, tmp_path: Path) -> None:
+    fit_main(_fit_args(tiny_data, tmp_path, "--test", "false"))
+    last = tmp_path / "tiny" / "checkpoints" / "last.ckpt"
+    first = torch.load(last, weights_only=False)
+    steps = first["global_step"]
+    assert steps > 0
+    fit_main(_fit_args(tiny_data, tmp_path, "--test", "false", "--trainer.max_epochs", "2", "--ckpt_path", "last"))
+    second = torch.load(last, weights_only=False)
+    assert second["global_step"] == 2 * steps and second["epoch"] == 1
+
+
+def test_checkpoint_rebuilds_the_module(tiny_data: dict, tmp_path: Path) -> None:
+    results = fit_main(_fit_args(tiny_data, tmp_path))
+    assert results is not None and "test/score" in results and "test/pose/maa@10" in results
+    best = sorted((tmp_path / "tiny" / "checkpoints").glob("epoch*.ckpt"))[0]
+    module = HyKeyLitModule.from_checkpoint(str(best))
+    assert isinstance(module.network, HyKeyNet) and module.network.dim == 8
+    assert (tmp_path / "tiny" / "test_metrics.md").read_text().count("|") > 10
