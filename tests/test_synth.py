@@ -6,6 +6,7 @@ import hashlib
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 from kornia.filters import gaussian_blur2d
 
@@ -131,6 +132,7 @@ def _digest(root: Path) -> str:
     return h.hexdigest()
 
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_files(tiny_data: dict, tmp_path: Path) -> None:
     again = generate(tmp_path / "again", "tiny", seed=0, progress=False)
     for source in ("robotic", "invivo"):

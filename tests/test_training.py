@@ -74,10 +74,12 @@ def _fit_args(tiny_data: dict, runs: Path, *extra: str) -> list[str]:
             *extra]
 
 
+@pytest.mark.slow
 def test_fast_dev_run_through_the_cli(tiny_data: dict, tmp_path: Path) -> None:
     fit_main(_fit_args(tiny_data, tmp_path, "--trainer.fast_dev_run", "true"))
 
 
+@pytest.mark.slow
 def test_weight_zero_is_absent_from_the_logs(tiny_data: dict, tmp_path: Path) -> None:
     fit_main(_fit_args(tiny_data, tmp_path, "--model.weights", "{rp: 0.0}", "--test", "false"))
     with open(tmp_path / "tiny" / "csv" / "metrics.csv") as f:
@@ -87,6 +89,7 @@ def test_weight_zero_is_absent_from_the_logs(tiny_data: dict, tmp_path: Path) ->
     assert "val/score" in columns
 
 
+@pytest.mark.slow
 def test_resume_from_last_checkpoint_continues_the_step_count(tiny_data: dict, tmp_path: Path) -> None:
     fit_main(_fit_args(tiny_data, tmp_path, "--test", "false"))
     last = tmp_path / "tiny" / "checkpoints" / "last.ckpt"
@@ -98,6 +101,7 @@ def test_resume_from_last_checkpoint_continues_the_step_count(tiny_data: dict, t
     assert second["global_step"] == 2 * steps and second["epoch"] == 1
 
 
+@pytest.mark.slow
 def test_checkpoint_rebuilds_the_module(tiny_data: dict, tmp_path: Path) -> None:
     results = fit_main(_fit_args(tiny_data, tmp_path))
     assert results is not None and "test/score" in results and "test/pose/maa@10" in results

@@ -93,7 +93,8 @@ class HyKeyCLI(LightningCLI):
         callbacks: list[Any] = [
             ModelCheckpoint(dirpath=str(run_dir / "checkpoints"), monitor="val/score", mode="max",
                             save_top_k=cfg["checkpoint"]["save_top_k"], save_last=True,
-                            filename="epoch{epoch:03d}-score{val/score:.4f}", auto_insert_metric_name=False),
+                            filename="epoch{epoch:03d}-score{val/score:.4f}", auto_insert_metric_name=False,
+                            enable_version_counter=False),  # one last.ckpt per run folder: --ckpt_path last
             LearningRateMonitor(logging_interval="step"),
         ]
         if cfg["early_stopping_patience"] is not None:

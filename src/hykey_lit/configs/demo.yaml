@@ -30,7 +30,7 @@ data:
   frames_per_epoch: 240
   val_frames: 24
   test_frames: 60
-  partner_stride: 6
-  partner_max_offset: 18
-  eval_partner_offset: 10
+  partner_stride: 2
+  partner_max_offset: 8
+  eval_partner_offset: 4
   num_workers: 2

@@ -16,11 +16,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-noise", action="store_true", help="noise-free sensor (for tests of the physics)")
     parser.add_argument("--report", metavar="DIR", help="print the realism report of a generated dataset")
+    parser.add_argument("--sheet", metavar="PNG",
+                        help="with --report: where to save the sheet (default DIR/synth_report.png)")
     args = parser.parse_args(argv)
     if args.report:
         from .report import report
 
-        report(args.report)
+        report(args.report, out=args.sheet)
         return
     if not args.out:
         parser.error("--out DIR is required (or --report DIR)")

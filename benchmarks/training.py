@@ -1,0 +1,98 @@
+"""Training throughput and peak memory at 272x512x16, batch 6 (3 in-vivo + 3 robotic), all five terms on,
+against a plain per-image, per-pair implementation of the same step, in the same run.
+
+    python benchmarks/training.py [--device cpu|cuda] [--height 272 --width 512] [--repeats 2]
+
+The plain step is the reference's shape (SPEC Part B 5.1, 8.8): the plain layer-by-layer network, one
+forward per image and per pair (I0 again for each second view), and the same loss terms evaluated one
+sample at a time. The batched step is ``HyKeyLitModule.compute_losses``: one forward over all views.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from _fake_data import training_batch
+from _measure import measure, print_table
+from hykey_lit import HyKeyNet
+from hykey_lit.training import HyKeyLitModule
+
+WEIGHTS = {"pk": 0.5, "rp": 1.0, "rel": 1.0, "desc": 5.0, "epi": 0.25}
+
+
+def subset(batch: dict, i: int) -> dict:
+    """Sample i of a batch as a batch of one (with its second view if it has one)."""
+    one = {k: batch[k][i : i + 1] for k in ("image0", "image1", "H_01", "valid0", "valid1")}
+    rows = batch["index2"].tolist()
+    if i in rows:
+        j = rows.index(i)
+        one.update({k: batch[k][j : j + 1] for k in ("image2", "valid2", "K0", "K2", "R_02", "t_02")})
+        one["index2"] = torch.tensor([0])
+    else:
+        one["index2"] = torch.zeros(0, dtype=torch.long)
+    return one
+
+
+def plain_step(module: HyKeyLitModule, batch: dict) -> torch.Tensor:
+    total = torch.zeros(())
+    for i in range(batch["image0"].shape[0]):
+        one = subset(batch, i)
+        planar = {k: v for k, v in one.items() if k not in ("image2",)}
+        planar["index2"] = torch.zeros(0, dtype=torch.long)
+        losses = module.compute_losses(planar, epi_weight=0.0)  # forward of I0 and I1
+        total = total + sum(WEIGHTS[n] * v for n, v in losses.items())
+        if one["index2"].numel():
+            losses = module.compute_losses(one, epi_weight=WEIGHTS["epi"])  # I0 again, I1, I2
+            total = total + WEIGHTS["epi"] * losses["epi"]
+    return total
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--height", type=int, default=272)
+    parser.add_argument("--width", type=int, default=512)
+    parser.add_argument("--batch", type=int, default=6)
+    parser.add_argument("--repeats", type=int, default=2)
+    args = parser.parse_args()
+    device = torch.device(args.device)
+    torch.manual_seed(0)
+    batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v
+             for k, v in training_batch(args.batch, args.height, args.width).items()}
+    fast = HyKeyLitModule(network=HyKeyNet(), weights=WEIGHTS).to(device).train()
+    plain = HyKeyLitModule(network=HyKeyNet(implementation="plain"), weights=WEIGHTS).to(device).train()
+    plain.load_state_dict(fast.state_dict())
+    opt_fast = torch.optim.Adam(fast.parameters(), lr=1e-6)
+    opt_plain = torch.optim.Adam(plain.parameters(), lr=1e-6)
+
+    def batched() -> None:
+        opt_fast.zero_grad()
+        losses = fast.compute_losses(batch, epi_weight=WEIGHTS["epi"])
+        sum(WEIGHTS[n] * v for n, v in losses.items()).backward()
+        opt_fast.step()
+
+    def per_image() -> None:
+        opt_plain.zero_grad()
+        plain_step(plain, batch).backward()
+        opt_plain.step()
+
+    print(f"device {device}, {args.height}x{args.width}x16, batch {args.batch}, threads {torch.get_num_threads()}",
+          flush=True)
+    ours = measure(batched, device, args.repeats)
+    print("  measured batched step", flush=True)
+    ref = measure(per_image, device, args.repeats)
+    print_table(["step", "samples/s", "s/step", "peak MB"], [
+        ["batched (HyKeyLitModule)", f"{args.batch / ours.seconds:.3f}", f"{ours.seconds:.2f}", f"{ours.peak_mb:.0f}"],
+        ["plain per-image, per-pair", f"{args.batch / ref.seconds:.3f}", f"{ref.seconds:.2f}", f"{ref.peak_mb:.0f}"],
+        ["ratio", f"{ref.seconds / ours.seconds:.2f}x", "", ""],
+    ])
+
+
+if __name__ == "__main__":
+    main()
