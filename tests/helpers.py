@@ -7,19 +7,12 @@ from pathlib import Path
 import numpy as np
 
 from hykey_lit.data import CameraCalibration, SceneWriter, cube_to_raw_mosaic, write_calibration_folder, write_split
+from hykey_lit.synth.trajectories import look_at
 
 
 def look_at_pose(centre: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Camera-to-world pose of a camera at ``centre`` looking at ``target`` (OpenCV axes: z forward, y down)."""
-    z = target - centre
-    z = z / np.linalg.norm(z)
-    x = np.cross([0.0, -1.0, 0.0], z)
-    x = x / np.linalg.norm(x)
-    y = np.cross(z, x)
-    pose = np.eye(4)
-    pose[:3, :3] = np.stack([x, y, z], axis=1)
-    pose[:3, 3] = centre
-    return pose
+    """Camera-to-world pose of a camera at ``centre`` looking at ``target`` (OpenCV axes)."""
+    return look_at(centre, target, up=np.array([0.0, 0.0, 1.0]))
 
 
 def smooth_cube(rng: np.random.Generator, h: int, w: int, lo: float = 60, hi: float = 800) -> np.ndarray:

@@ -25,3 +25,20 @@ def _short(path: Path) -> str:
         if "acquisition" in part or part in ("calibration",):
             return str(Path(*parts[i:]))
     return str(Path(*parts[-3:])) if len(parts) > 3 else str(path)
+
+
+def read_csv_rows(path: Path, what: str, columns: list[str]) -> list[dict[str, str]]:
+    """Rows of a CSV file as dicts; an unreadable file, no rows or missing ``columns`` is a SceneError."""
+    import csv
+
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise SceneError(path, f"unreadable {what} ({exc})") from exc
+    if not rows:
+        raise SceneError(path, f"no rows in the {what}")
+    missing = [c for c in columns if c not in rows[0]]
+    if missing:
+        raise SceneError(path, f"missing columns {missing}")
+    return rows

@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from .errors import SceneError
+from .errors import SceneError, read_csv_rows
 
 FRAME_LOG_COLUMNS = ["frame_id", "camera_exposure_hsi", "camera_exposure_rgb", "link_position_x",
                      "link_position_y", "link_position_z", "link_orientation_x", "link_orientation_y",
@@ -15,13 +15,7 @@ FRAME_LOG_COLUMNS = ["frame_id", "camera_exposure_hsi", "camera_exposure_rgb", "
 def read_exposures(path: str | Path) -> dict[int, float]:
     """frame_id -> HSI exposure in µs."""
     path = Path(path)
-    try:
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
-    except OSError as exc:
-        raise SceneError(path, f"unreadable frame log ({exc})") from exc
-    if not rows or "frame_id" not in rows[0] or "camera_exposure_hsi" not in rows[0]:
-        raise SceneError(path, "expected columns frame_id and camera_exposure_hsi")
+    rows = read_csv_rows(path, "frame log", ["frame_id", "camera_exposure_hsi"])
     out = {}
     for line, row in enumerate(rows, start=2):
         try:

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from kornia.geometry.conversions import quaternion_to_rotation_matrix, rotation_matrix_to_quaternion
 
-from .errors import SceneError
+from .errors import SceneError, read_csv_rows
 
 POSE_COLUMNS = ["frame_id", "link_position_x", "link_position_y", "link_position_z", "link_orientation_w",
                 "link_orientation_x", "link_orientation_y", "link_orientation_z", "transformation_matrix"]
@@ -18,16 +18,7 @@ POSE_COLUMNS = ["frame_id", "link_position_x", "link_position_y", "link_position
 def read_poses(path: str | Path) -> dict[int, np.ndarray]:
     """frame_id -> 4x4 camera-to-world (world = robot base, metres). The quaternion is read scalar-first."""
     path = Path(path)
-    try:
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
-    except OSError as exc:
-        raise SceneError(path, f"unreadable pose file ({exc})") from exc
-    if not rows:
-        raise SceneError(path, "no pose rows")
-    missing = [c for c in POSE_COLUMNS[:8] if c not in rows[0]]
-    if missing:
-        raise SceneError(path, f"missing columns {missing}")
+    rows = read_csv_rows(path, "pose file", POSE_COLUMNS[:8])
     ids, centres, quats = [], [], []
     for line, row in enumerate(rows, start=2):
         try:
