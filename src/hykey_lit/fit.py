@@ -15,6 +15,7 @@ import json
 import os
 import subprocess
 import sys
+import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -125,6 +126,8 @@ def main(args: list[str] | None = None) -> dict[str, float] | None:
             a in ("-h", "--help") for a in argv):
         argv = ["--config", packaged_config("demo")] + argv
     argv = [packaged_config(a) if i > 0 and argv[i - 1] == "--config" else a for i, a in enumerate(argv)]
+    # the command line is passed on as ``args`` (with the default config prepended): that is intended here
+    warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
     cli = HyKeyCLI(HyKeyLitModule, HyKeyDataModule, run=False, args=argv, save_config_kwargs={"overwrite": True},
                    parser_kwargs={"prog": "python -m hykey_lit.fit"})
     run_dir = cli.run_dir
