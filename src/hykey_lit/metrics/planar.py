@@ -25,12 +25,14 @@ def _inside(points: Tensor, height: int, width: int) -> Tensor:
 
 
 def planar_pair_metrics(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, h01: Tensor,
-                        size: tuple[int, int], thresholds: Sequence[float] = THRESHOLDS
-                        ) -> dict[str, np.ndarray]:
+                        size: tuple[int, int], thresholds: Sequence[float] = THRESHOLDS,
+                        matches: Tensor | None = None) -> dict[str, np.ndarray]:
     """Metrics of one image pair.
 
     Args:
         kp0, kp1: (N, 2), (M, 2) pixels; desc0, desc1: unit descriptors; h01: (3, 3) view 0 -> view 1.
+        matches: (K, 2) index pairs, if the detector matches its own way (e.g. ORB's Hamming distance);
+            default: mutual nearest neighbours of the cosine similarity.
 
     Returns:
         ``rep``, ``ms``, ``mma``, ``mha``: arrays over ``thresholds``; ``matches``: the number of MNN matches.
@@ -50,7 +52,9 @@ def planar_pair_metrics(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, 
         mnn = mutual_nearest(d[None])[0]
         dist = d[mnn].numpy()
         out["rep"] = np.array([(dist <= t).sum() for t in thresholds]) / max(n_cov, 1)
-    matches = mutual_nearest_matches(desc0.cpu(), desc1.cpu())
+    if matches is None:
+        matches = mutual_nearest_matches(desc0.cpu(), desc1.cpu())
+    matches = torch.as_tensor(matches, dtype=torch.long).reshape(-1, 2)
     out["matches"] = np.array([len(matches)])
     if len(matches) == 0:
         return out

@@ -1,10 +1,16 @@
 """Networks and keypoint detection."""
 
+from .base import DenseKeypointNet
+from .baselines import NETWORKS, HSAlikeNet, HSSPNNet
 from .dkd import DetectedKeypoints, detect_keypoints, sample_descriptors, sample_map, simple_nms
 from .hykey_net import HyKeyNet
 from .masking import intensity_mask
 
 __all__ = [
+    "NETWORKS",
+    "DenseKeypointNet",
+    "HSAlikeNet",
+    "HSSPNNet",
     "DetectedKeypoints",
     "HyKeyNet",
     "detect_keypoints",

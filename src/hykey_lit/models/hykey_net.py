@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from .dkd import detect_keypoints, sample_descriptors
+from .base import DenseKeypointNet
 from .masking import MASK_MAX_MEAN, MASK_MIN_MEAN, intensity_mask
 from .spectral_conv import as_nchw, as_nhwc, fold_batch_norm, spectral_conv_bn_relu
 from .upsampled_conv import conv3x3_of_upsampled
@@ -55,7 +55,7 @@ class EncoderStage(nn.Module):
         return pooled.view(b, -1, *pooled.shape[1:])
 
 
-class HyKeyNet(nn.Module):
+class HyKeyNet(DenseKeypointNet):
     """HyKey keypoint detector and descriptor for hyperspectral cubes.
 
     Args:
@@ -121,18 +121,6 @@ class HyKeyNet(nn.Module):
                 nn.init.ones_(module.weight)
                 nn.init.zeros_(module.bias)
 
-    def _check_input(self, x: Tensor) -> None:
-        if not isinstance(x, Tensor) or x.dim() != 4:
-            shape = tuple(x.shape) if isinstance(x, Tensor) else type(x).__name__
-            raise ValueError(f"HyKeyNet expects a (B, C, H, W) cube, got {shape}")
-        if x.shape[1] != self.bands:
-            raise ValueError(
-                f"HyKeyNet was built for {self.bands} bands but the input has {x.shape[1]} "
-                f"(shape {tuple(x.shape)}); cubes are (B, bands, H, W)"
-            )
-        if x.shape[0] < 1 or x.shape[2] < 1 or x.shape[3] < 1:
-            raise ValueError(f"HyKeyNet got an empty input of shape {tuple(x.shape)}")
-
     def _encode(self, x: Tensor) -> list[Tensor]:
         """Three (B, c_i, H / 2^i, W / 2^i) maps, spectrally averaged."""
         features = []
@@ -195,31 +183,3 @@ class HyKeyNet(nn.Module):
         pre = pre + conv3x3_of_upsampled(coarse, weight[:, n_fine:], size, (rows, cols))
         head = F.relu(pre if folded else self.head_bn(pre), inplace=True)
         return self.out_conv(head[..., : h + 1, : w + 1])[..., :h, :w]
-
-    def detect(self, x: Tensor, top_k: int | None = None) -> list[dict[str, Tensor]]:
-        """Keypoints, scores, descriptors and dispersities for each image of a batch.
-
-        Args:
-            x: (B, bands, H, W) cube in [0, 1].
-            top_k: keypoints per image (default ``self.top_k``); fewer where an image has fewer peaks.
-
-        Returns:
-            One dict per image: ``keypoints`` (N, 2) pixels (x, y), ``scores`` (N,), ``descriptors`` (N, D),
-            ``dispersity`` (N,).
-        """
-        return self.extract(self(x), top_k)
-
-    def extract(self, outputs: dict[str, Tensor], top_k: int | None = None) -> list[dict[str, Tensor]]:
-        """``detect`` on already computed dense outputs."""
-        found = detect_keypoints(outputs["scores"], top_k or self.top_k, self.radius, self.temperature)
-        descriptors = sample_descriptors(outputs["descriptors"], found.keypoints)
-        per_image = []
-        for i in range(found.keypoints.shape[0]):
-            keep = found.valid[i]
-            per_image.append({
-                "keypoints": found.keypoints[i][keep],
-                "scores": found.scores[i][keep],
-                "descriptors": descriptors[i][keep],
-                "dispersity": found.dispersity[i][keep],
-            })
-        return per_image

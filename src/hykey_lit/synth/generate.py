@@ -24,7 +24,7 @@ from .surface import HeightMap, Surface
 from .tissue import make_textures
 from .trajectories import handheld_path, hemisphere_sweep, trocar_path
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 # The real camera's raw 99th percentiles per band (SPEC Part B 1.5): exposure is set to land near them.
 REAL_RAW_HI = np.array([504, 577, 605, 674, 702, 761, 793, 788, 728, 747, 762, 806, 869, 917, 1020, 1023.0])
 ILLUMINANTS = {"lap": "kinoton_75p_xenon", "surg": "cie_led_b3"}
@@ -40,8 +40,10 @@ class SceneSpec:
     frames: int
 
     def name(self, index: int) -> str:
-        minutes, seconds = divmod(index * 97, 60)
-        stamp = f"2024-08-28_{20 + minutes // 60:02d}-{minutes % 60:02d}-{seconds:02d}"
+        """``{organ}_{lighting}_{trajectory}_acquisition_{YYYY-MM-DD_HH-MM-SS}``, a distinct time per index."""
+        day, rest = divmod(20 * 3600 + index * 97, 24 * 3600)
+        hours, rest = divmod(rest, 3600)
+        stamp = f"2024-08-{28 + day:02d}_{hours:02d}-{rest // 60:02d}-{rest % 60:02d}"
         return f"{self.organ}_{self.lighting}_{self.trajectory}_acquisition_{stamp}"
 
 
@@ -190,7 +192,7 @@ def generate(out: str | Path, preset: str = "demo", seed: int = 0, progress: boo
                 organ_seed = [seed, sum(map(ord, spec.organ)), len(organs)]
                 organs[spec.organ] = _Organ(spec.kind, int(np.random.SeedSequence(organ_seed).generate_state(1)[0]),
                                             p.texture, breathing=0.03 if source == "invivo" else 0.0)
-            offset = 0 if source == "robotic" else 1000
+            offset = 0 if source == "robotic" else 200
             path = write_scene(root, spec, index + offset, organs[spec.organ], p, seed, source == "robotic",
                                noise=noise, on_frame=bar.update)
             splits[spec.split].append(path.name)

@@ -1,0 +1,99 @@
+"""``python -m hykey_lit.evaluate``: the paper's benchmarks for any detector on any dataset.
+
+    python -m hykey_lit.evaluate --detector runs/demo/checkpoints/last.ckpt --data DIR --split test
+    python -m hykey_lit.evaluate --detector sift --data DIR
+    python -m hykey_lit.evaluate --compare runs/demo/checkpoints/last.ckpt sift orb --data DIR
+
+Synthetic-homography pairs (paper warp preset, no photometric change, deterministic) give Rep / MS / MMA /
+MHA at 1, 3, 5, 10, 20 px and their AUC; real pairs (frame step ``--step``) give relative pose mAA@5/10/20
+(USAC-MAGSAC essential matrix, failures count), and with ground-truth depth the exact-match precision and
+recall. Tables are printed per scene and overall and written with CSV, JSON and figures to ``--out``.
+Predictions are cached per (detector, config, dataset) under ``--out/cache`` and reused only when all
+three match; ``--overwrite`` recomputes them.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from .evaluation import EvalConfig, evaluate, make_detector
+
+TABLE_COLUMNS = [("planar/rep_auc", "Rep AUC"), ("planar/ms_auc", "MS AUC"), ("planar/mma_auc", "MMA AUC"),
+                 ("planar/mha_auc", "MHA AUC"), ("pose/maa@5", "mAA@5"), ("pose/maa@10", "mAA@10"),
+                 ("pose/maa@20", "mAA@20")]
+
+
+def _value(metrics: dict[str, float], key: str) -> float | None:
+    if key not in metrics:
+        return None
+    return metrics[key] * (100 if key.startswith("pose/maa") else 1)
+
+
+def format_table(rows: dict[str, dict[str, float]], markdown: bool = True) -> str:
+    """Rows of detectors in the layout of the paper's Tables 2 and 3; best bold, second underlined."""
+    header = ["detector"] + [name for _, name in TABLE_COLUMNS]
+    ranks: dict[str, list[float]] = {}
+    for key, _ in TABLE_COLUMNS:
+        ranks[key] = sorted({v for m in rows.values() if (v := _value(m, key)) is not None}, reverse=True)
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
+    for name, metrics in rows.items():
+        cells = [name]
+        for key, _ in TABLE_COLUMNS:
+            v = _value(metrics, key)
+            if v is None:
+                cells.append("–")
+                continue
+            text = f"{v:.2f}"
+            if markdown and len(rows) > 1 and ranks[key] and v == ranks[key][0]:
+                text = f"**{text}**"
+            elif markdown and len(rows) > 2 and len(ranks[key]) > 1 and v == ranks[key][1]:
+                text = f"<u>{text}</u>"
+            cells.append(text)
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    parser = argparse.ArgumentParser(prog="python -m hykey_lit.evaluate", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    group = parser.add_mutually_exclusive_group(required=True)
+    group.add_argument("--detector", help="a checkpoint of fit, or sift / orb")
+    group.add_argument("--compare", nargs="+", help="several detectors, one table")
+    parser.add_argument("--data", required=True, help="a dataset root (or a folder with robotic/ and invivo/)")
+    parser.add_argument("--split", default="test")
+    parser.add_argument("--out", default="eval", help="output folder (one sub-folder per detector)")
+    parser.add_argument("--step", type=int, default=25, help="frame step of real pairs")
+    parser.add_argument("--top-k", type=int, default=1024, help="keypoint budget")
+    parser.add_argument("--max-frames", type=int, default=None, help="at most this many pairs per source")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--overwrite", action="store_true", help="recompute cached predictions")
+    parser.add_argument("--no-figures", action="store_true")
+    args = parser.parse_args(argv)
+    config = EvalConfig(data=args.data, split=args.split, step=args.step, top_k=args.top_k,
+                        max_frames=args.max_frames)
+    specs = args.compare or [args.detector]
+    table: dict[str, dict[str, float]] = {}
+    everything = {}
+    for spec in specs:
+        detector = make_detector(spec, args.top_k, args.device)
+        name = detector.name if detector.name not in table else f"{detector.name}-{len(table)}"
+        results = evaluate(detector, config, Path(args.out) / name, args.overwrite, not args.no_figures)
+        table[name], everything[name] = results["overall"], results
+        print(f"\n{name}: per scene")
+        print(format_table({scene: m for scene, m in results["scenes"].items()}, markdown=False))
+        extra = {k: v for k, v in results["overall"].items() if k.startswith("exact/")}
+        if extra:
+            print("exact matches (ground-truth depth): " + ", ".join(f"{k} {v:.3f}" for k, v in extra.items()))
+    print("\noverall")
+    text = format_table(table)
+    print(text)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / ("compare.md" if args.compare else f"{next(iter(table))}.md")).write_text(text + "\n")
+    return everything
+
+
+if __name__ == "__main__":
+    main()

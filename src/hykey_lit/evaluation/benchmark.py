@@ -1,0 +1,220 @@
+"""The evaluation benchmark: export predictions once (cached per detector, config and dataset), then
+compute planar and pose metrics per scene and overall, and write CSV, JSON and figures."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from ..data import HyKeyDataModule, discover_scenes, open_scene, warp_points
+from ..data.samplers import evenly_spaced
+from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics, pair_pose_error, planar_pair_metrics
+from ..metrics.pose import FAILURE_DEG
+from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
+from .correspondence import exact_match_precision_recall
+
+CACHE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    data: str
+    split: str = "test"
+    step: int = 25
+    top_k: int = 1024
+    max_frames: int | None = None
+    warp: str = "paper"
+    seed: int = 0
+
+
+def dataset_roots(root: str | Path) -> dict[str, str]:
+    """``root/robotic`` and ``root/invivo`` if present; else ``root`` itself, robotic if its scenes have poses."""
+    root = Path(root)
+    found = {s: str(root / s) for s in ("robotic", "invivo") if (root / s).is_dir()}
+    if found:
+        return found
+    scenes = discover_scenes(root)
+    robotic = any((p / "hsi_poses.csv").exists() for p in scenes)
+    return {"robotic" if robotic else "invivo": str(root)}
+
+
+def _cache_key(identity: dict[str, Any], config: EvalConfig) -> str:
+    blob = json.dumps({"detector": identity, "config": asdict(config), "version": CACHE_VERSION}, sort_keys=True)
+    return hashlib.sha1(blob.encode()).hexdigest()[:16]
+
+
+def _datasets(config: EvalConfig) -> list[tuple[str, Any, list[int]]]:
+    roots = dataset_roots(config.data)
+    dm = HyKeyDataModule(robotic_root=roots.get("robotic"), invivo_root=roots.get("invivo"), warp=config.warp,
+                         eval_partner_offset=config.step, num_workers=0, seed=config.seed)
+    out = []
+    for source in roots:
+        ds = dm.dataset(source, config.split)
+        out.append((source, ds, evenly_spaced(len(ds), config.max_frames)))
+    return out
+
+
+def export_predictions(detector: Any, config: EvalConfig, cache_dir: Path, overwrite: bool = False,
+                       progress: bool = True) -> list[dict[str, Any]]:
+    """Detections for every evaluation pair, from the cache when the detector, config and data match."""
+    key = _cache_key(detector.identity(), config)
+    path = cache_dir / f"{detector.name}-{key}.pt"
+    if path.exists() and not overwrite:
+        return torch.load(path, weights_only=False)
+    records = []
+    jobs = [(source, ds, i) for source, ds, indices in _datasets(config) for i in indices]
+    for source, ds, i in tqdm(jobs, desc=f"evaluate {detector.name}", unit="pair", disable=not progress):
+        sample = ds[(i, 0)]
+        cubes = [sample["image0"], sample["image1"]] + ([sample["image2"]] if "image2" in sample else [])
+        found = detector.detect(cubes)
+        record = {"source": source, "scene": sample["scene"], "frame0": sample["frame0"],
+                  "H_01": sample["H_01"].double().numpy(), "size": tuple(sample["image0"].shape[-2:]),
+                  "pred": found}
+        if "image2" in sample:
+            record.update({"frame2": sample["frame2"], "K0": sample["K0"].double().numpy(),
+                           "K2": sample["K2"].double().numpy(), "R_02": sample["R_02"].double().numpy(),
+                           "t_02": sample["t_02"].double().numpy()})
+        records.append(record)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    torch.save(records, path)
+    (cache_dir / f"{detector.name}-{key}.json").write_text(
+        json.dumps({"detector": detector.identity(), "config": asdict(config)}, indent=1))
+    return records
+
+
+def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = False, figures: bool = True,
+             progress: bool = True) -> dict[str, Any]:
+    """Run the benchmark; returns ``{"overall": {...}, "scenes": {scene: {...}}}`` and writes files to ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    records = export_predictions(detector, config, out / "cache", overwrite, progress)
+    planar = {"overall": PlanarMetrics(THRESHOLDS)}
+    pose = {"overall": PoseMetrics()}
+    planar_rows, pose_rows = [], []
+    scene_cache: dict[str, Any] = {}
+    roots = dataset_roots(config.data)
+    for rec in records:
+        scene = rec["scene"]
+        planar.setdefault(scene, PlanarMetrics(THRESHOLDS))
+        p0, p1 = rec["pred"][0], rec["pred"][1]
+        matches = detector.match(p0["descriptors"], p1["descriptors"])
+        result = planar_pair_metrics(torch.from_numpy(p0["keypoints"]), torch.zeros(0),
+                                     torch.from_numpy(p1["keypoints"]), torch.zeros(0),
+                                     torch.from_numpy(rec["H_01"]), rec["size"], THRESHOLDS,
+                                     matches=torch.from_numpy(matches))
+        for key in ("overall", scene):
+            planar[key].update_pair(result)
+        planar_rows.append({"scene": scene, "frame0": rec["frame0"], "matches": int(result["matches"][0]),
+                            **{f"{k}@{t:g}": float(v) for k in ("rep", "ms", "mma", "mha")
+                               for t, v in zip(THRESHOLDS, result[k])}})
+        if "frame2" in rec:
+            p2 = rec["pred"][2]
+            m = detector.match(p0["descriptors"], p2["descriptors"])
+            error = pair_pose_error(p0["keypoints"][m[:, 0]], p2["keypoints"][m[:, 1]], rec["K0"], rec["K2"],
+                                    rec["R_02"], rec["t_02"])
+            pose.setdefault(scene, PoseMetrics())
+            for key in ("overall", scene):
+                pose[key].update([error])
+            row = {"scene": scene, "frame0": rec["frame0"], "frame2": rec["frame2"], "matches": len(m),
+                   "error_deg": error, "failed": error >= FAILURE_DEG}
+            if scene not in scene_cache:
+                scene_cache[scene] = open_scene(Path(roots[rec["source"]]) / scene, check_values=False)
+            sc = scene_cache[scene]
+            if sc.has_depth:
+                row.update(exact_match_precision_recall(sc, rec, m))
+            pose_rows.append(row)
+    results: dict[str, Any] = {"detector": detector.name, "config": asdict(config), "scenes": {}}
+    for key in planar:
+        values = {f"planar/{k}": float(v) for k, v in planar[key].compute().items()}
+        if key in pose:
+            values.update({f"pose/{k}": float(v) for k, v in pose[key].compute().items()})
+        if key == "overall":
+            precision = [r["exact_precision"] for r in pose_rows if "exact_precision" in r]
+            recall = [r["exact_recall"] for r in pose_rows if "exact_recall" in r]
+            if precision:
+                values["exact/precision@3"] = float(np.mean(precision))
+                values["exact/recall@3"] = float(np.mean(recall))
+            results["overall"] = values
+        else:
+            results["scenes"][key] = values
+    _write_csv(out / "planar.csv", planar_rows)
+    _write_csv(out / "pose.csv", pose_rows)
+    (out / "summary.json").write_text(json.dumps(results, indent=1))
+    _write_csv(out / "scene_summary.csv", [{"scene": s, **v} for s, v in results["scenes"].items()])
+    if figures:
+        _figures(detector, config, records, pose_rows, out / "figures")
+    return results
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    if not rows:
+        path.write_text("")
+        return
+    keys = sorted({k for r in rows for k in r}, key=lambda k: (k not in rows[0], list(rows[0]).index(k)
+                                                               if k in rows[0] else 0, k))
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _figures(detector: Any, config: EvalConfig, records: list[dict[str, Any]], pose_rows: list[dict[str, Any]],
+             folder: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..training.figures import fundamental_from_pose
+
+    folder.mkdir(parents=True, exist_ok=True)
+    datasets = {s: ds for s, ds, _ in _datasets(config)}
+    done: set[str] = set()
+    for rec in records:
+        if rec["scene"] in done:
+            continue
+        done.add(rec["scene"])
+        ds = datasets[rec["source"]]
+        index = next(i for i, (s, f) in enumerate(ds.index) if ds.scenes[s].name == rec["scene"]
+                     and ds.scenes[s].frame_ids[f] == rec["frame0"])
+        sample = ds[(index, 0)]
+        p0, p1 = rec["pred"][0], rec["pred"][1]
+        m = detector.match(p0["descriptors"], p1["descriptors"])
+        a, b = p0["keypoints"][m[:, 0]], p1["keypoints"][m[:, 1]]
+        err = (warp_points(torch.from_numpy(a)[None], torch.from_numpy(rec["H_01"])[None])[0].numpy() - b)
+        err = np.linalg.norm(err, axis=1) if len(a) else np.zeros(0)
+        mma = 100 * float((err <= 3).mean()) if len(m) else 0.0
+        plot_matches(pseudo_rgb(sample["image0"]), pseudo_rgb(sample["image1"]), a, b, correctness_colours(err, 3),
+                     title=f"{detector.name} planar: {len(m)} matches, MMA@3 {mma:.1f}%",
+                     path=str(folder / f"planar_{rec['scene']}.png"))
+        if "frame2" in rec:
+            from kornia.geometry.epipolar import sampson_epipolar_distance
+
+            p2 = rec["pred"][2]
+            m = detector.match(p0["descriptors"], p2["descriptors"])
+            a, c = p0["keypoints"][m[:, 0]], p2["keypoints"][m[:, 1]]
+            f = fundamental_from_pose(*(torch.from_numpy(rec[k]) for k in ("K0", "K2", "R_02", "t_02")))
+            s = sampson_epipolar_distance(torch.from_numpy(a)[None], torch.from_numpy(c)[None], f[None],
+                                          squared=False)[0].numpy() if len(m) else np.zeros(0)
+            plot_matches(pseudo_rgb(sample["image0"]), pseudo_rgb(sample["image2"]), a, c, error_colours(s, 5.0),
+                         title=f"{detector.name} real pair: {len(m)} matches, median Sampson "
+                               f"{np.median(s) if len(s) else 0:.2f} px", path=str(folder / f"real_{rec['scene']}.png"))
+    if pose_rows:
+        errors = np.sort([r["error_deg"] for r in pose_rows])
+        taus = np.linspace(0, 45, 91)
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        ax.plot(taus, [(errors <= t).mean() for t in taus])
+        ax.set_xlabel("pose error threshold (deg)")
+        ax.set_ylabel("fraction of pairs")
+        ax.set_title(f"{detector.name}: relative pose success")
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        fig.savefig(folder / "pose_success.png", dpi=120)
+        plt.close(fig)

@@ -1,0 +1,87 @@
+"""Detectors under evaluation: a checkpoint of ``fit`` (HyKey, HS-ALIKE, HSSPN) or OpenCV's SIFT / ORB on a
+pseudo-RGB rendering of the cube. Each detects keypoints and descriptors and matches them its own way."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+from ..metrics import mutual_nearest_matches
+from ..viz import pseudo_rgb
+
+
+class LearnedDetector:
+    """A checkpoint of ``python -m hykey_lit.fit``; MNN matching of unit descriptors."""
+
+    def __init__(self, checkpoint: str | Path, top_k: int = 1024, device: str = "cpu") -> None:
+        from ..training import HyKeyLitModule
+
+        self.path = Path(checkpoint)
+        if not self.path.is_file():
+            raise FileNotFoundError(f"checkpoint not found: {self.path}")
+        self.network = HyKeyLitModule.from_checkpoint(str(self.path), map_location=device).network.eval().to(device)
+        self.top_k, self.device = top_k, device
+        self.name = self.path.parent.parent.name if self.path.parent.name == "checkpoints" else self.path.stem
+
+    def identity(self) -> dict[str, Any]:
+        digest = hashlib.sha1(self.path.read_bytes()).hexdigest()[:16]
+        return {"kind": "checkpoint", "sha1": digest, "top_k": self.top_k}
+
+    @torch.inference_mode()
+    def detect(self, cubes: list[torch.Tensor]) -> list[dict[str, np.ndarray]]:
+        found = self.network.detect(torch.stack(cubes).to(self.device), self.top_k)
+        return [{"keypoints": f["keypoints"].double().cpu().numpy(),
+                 "descriptors": f["descriptors"].float().cpu().numpy()} for f in found]
+
+    def match(self, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
+        return mutual_nearest_matches(torch.from_numpy(d0), torch.from_numpy(d1)).numpy()
+
+
+class ClassicalDetector:
+    """SIFT or ORB (OpenCV) on the grey level of the pseudo-RGB (597/532/459 nm) rendering of the cube.
+
+    SIFT descriptors are L2-normalised and matched by mutual nearest cosine; ORB's binary descriptors by
+    mutual nearest Hamming distance (cross-checked brute force)."""
+
+    def __init__(self, kind: str, top_k: int = 1024) -> None:
+        if kind not in ("sift", "orb"):
+            raise ValueError(f"unknown classical detector {kind!r}: sift or orb")
+        self.kind, self.top_k, self.name = kind, top_k, kind
+        self._cv = cv2.SIFT_create(nfeatures=top_k) if kind == "sift" else cv2.ORB_create(nfeatures=top_k)
+
+    def identity(self) -> dict[str, Any]:
+        return {"kind": self.kind, "top_k": self.top_k, "opencv": cv2.__version__}
+
+    def detect(self, cubes: list[torch.Tensor]) -> list[dict[str, np.ndarray]]:
+        out = []
+        for cube in cubes:
+            grey = cv2.cvtColor(pseudo_rgb(cube), cv2.COLOR_RGB2GRAY)
+            kps, desc = self._cv.detectAndCompute(grey, None)
+            points = np.array([k.pt for k in kps], dtype=np.float64).reshape(-1, 2)
+            if desc is None:
+                desc = np.zeros((0, 128), np.float32) if self.kind == "sift" else np.zeros((0, 32), np.uint8)
+            if self.kind == "sift":
+                desc = desc / np.maximum(np.linalg.norm(desc, axis=1, keepdims=True), 1e-12)
+            out.append({"keypoints": points, "descriptors": desc})
+        return out
+
+    def match(self, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
+        if len(d0) == 0 or len(d1) == 0:
+            return np.zeros((0, 2), np.int64)
+        if self.kind == "sift":
+            return mutual_nearest_matches(torch.from_numpy(d0.astype(np.float32)),
+                                          torch.from_numpy(d1.astype(np.float32))).numpy()
+        matches = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True).match(d0, d1)
+        return np.array([[m.queryIdx, m.trainIdx] for m in matches], dtype=np.int64).reshape(-1, 2)
+
+
+def make_detector(spec: str, top_k: int = 1024, device: str = "cpu") -> LearnedDetector | ClassicalDetector:
+    """``sift``, ``orb`` or a checkpoint path."""
+    if spec.lower() in ("sift", "orb"):
+        return ClassicalDetector(spec.lower(), top_k)
+    return LearnedDetector(spec, top_k, device)

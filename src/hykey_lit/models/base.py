@@ -1,0 +1,68 @@
+"""What every dense detector-descriptor network shares: input checks, output finishing (sigmoid scores,
+unit descriptors, the validity mask), and DKD detection. HyKeyNet and the 2D baselines derive from it."""
+
+from __future__ import annotations
+
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from .dkd import detect_keypoints, sample_descriptors
+from .masking import intensity_mask
+
+
+class DenseKeypointNet(nn.Module):
+    """Subclasses set ``bands``, ``dim``, ``radius``, ``temperature``, ``top_k``, ``mask_min``, ``mask_max``,
+    ``init_args`` and implement ``dense(x) -> (score logits (B, 1, H, W), raw descriptors (B, D, H, W))``."""
+
+    bands: int
+    dim: int
+    radius: int
+    temperature: float
+    top_k: int
+    mask_min: float
+    mask_max: float
+    pad_multiple = 1
+
+    def _check_input(self, x: Tensor) -> None:
+        name = type(self).__name__
+        if not isinstance(x, Tensor) or x.dim() != 4:
+            shape = tuple(x.shape) if isinstance(x, Tensor) else type(x).__name__
+            raise ValueError(f"{name} expects a (B, C, H, W) cube, got {shape}")
+        if x.shape[1] != self.bands:
+            raise ValueError(f"{name} was built for {self.bands} bands but the input has {x.shape[1]} "
+                             f"(shape {tuple(x.shape)}); cubes are (B, bands, H, W)")
+        if x.shape[0] < 1 or x.shape[2] < 1 or x.shape[3] < 1:
+            raise ValueError(f"{name} got an empty input of shape {tuple(x.shape)}")
+
+    def dense(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        raise NotImplementedError
+
+    def forward(self, x: Tensor) -> dict[str, Tensor]:
+        """``scores`` (B, 1, H, W) in [0, 1], ``descriptors`` (B, D, H, W) unit norm, both zero where
+        ``valid`` (B, 1, H, W) is False (SPEC Part B 1.9)."""
+        self._check_input(x)
+        h, w = x.shape[-2:]
+        valid = intensity_mask(x, self.mask_min, self.mask_max)
+        pad_h, pad_w = -h % self.pad_multiple, -w % self.pad_multiple
+        padded = F.pad(x, (0, pad_w, 0, pad_h)) if pad_h or pad_w else x
+        logits, raw = self.dense(padded)
+        validf = valid.to(logits.dtype)
+        scores = logits[..., :h, :w].sigmoid() * validf
+        descriptors = F.normalize(raw[..., :h, :w], dim=1, eps=1e-12) * validf
+        return {"scores": scores, "descriptors": descriptors, "valid": valid}
+
+    def detect(self, x: Tensor, top_k: int | None = None) -> list[dict[str, Tensor]]:
+        """One dict per image: ``keypoints`` (N, 2) pixels (x, y), ``scores`` (N,), ``descriptors`` (N, D),
+        ``dispersity`` (N,); N <= top_k (points that are not a positive NMS peak are dropped)."""
+        return self.extract(self(x), top_k)
+
+    def extract(self, outputs: dict[str, Tensor], top_k: int | None = None) -> list[dict[str, Tensor]]:
+        """``detect`` on already computed dense outputs."""
+        found = detect_keypoints(outputs["scores"], top_k or self.top_k, self.radius, self.temperature)
+        descriptors = sample_descriptors(outputs["descriptors"], found.keypoints)
+        per_image = []
+        for i in range(found.keypoints.shape[0]):
+            keep = found.valid[i]
+            per_image.append({"keypoints": found.keypoints[i][keep], "scores": found.scores[i][keep],
+                              "descriptors": descriptors[i][keep], "dispersity": found.dispersity[i][keep]})
+        return per_image
