@@ -1,0 +1,101 @@
+"""`python -m hykey_lit.evaluate`, its cache, the comparison table, and the learned baselines."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hykey_lit.data import open_scene
+from hykey_lit.evaluate import format_table
+from hykey_lit.evaluate import main as evaluate_main
+from hykey_lit.evaluation import ClassicalDetector, EvalConfig, evaluate
+from hykey_lit.evaluation.correspondence import exact_match_precision_recall, project_with_depth
+from hykey_lit.models import HSAlikeNet, HSSPNNet, intensity_mask
+from hykey_lit.training import HyKeyLitModule
+
+
+def test_sift_benchmark_writes_tables_and_reuses_its_cache(tiny_data: dict, tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    root = str(Path(tiny_data["robotic"]).parent)
+    config = EvalConfig(data=root, split="test", step=3, top_k=200)
+    detector = ClassicalDetector("sift", 200)
+    results = evaluate(detector, config, tmp_path / "sift", figures=True, progress=False)
+    overall = results["overall"]
+    assert 0 <= overall["planar/mma@3"] <= 1 and overall["pose/pairs"] > 0 and "exact/precision@3" in overall
+    for name in ("planar.csv", "pose.csv", "summary.json", "scene_summary.csv", "figures/pose_success.png"):
+        assert (tmp_path / "sift" / name).stat().st_size > 0, name
+    assert set(json.loads((tmp_path / "sift" / "summary.json").read_text())["scenes"]) == set(results["scenes"])
+    # the cache is reused for the same detector, config and data ...
+    monkeypatch.setattr(detector, "detect", lambda cubes: (_ for _ in ()).throw(AssertionError("recomputed")))
+    again = evaluate(detector, config, tmp_path / "sift", figures=False, progress=False)
+    assert again["overall"] == overall
+    # ... and not for another config, or with overwrite
+    with pytest.raises(AssertionError, match="recomputed"):
+        evaluate(detector, EvalConfig(data=root, split="test", step=2, top_k=200), tmp_path / "sift",
+                 figures=False, progress=False)
+    with pytest.raises(AssertionError, match="recomputed"):
+        evaluate(detector, config, tmp_path / "sift", overwrite=True, figures=False, progress=False)
+
+
+def test_compare_table_marks_best_and_second() -> None:
+    rows = {"a": {"planar/rep_auc": 50.0, "pose/maa@10": 0.3}, "b": {"planar/rep_auc": 70.0, "pose/maa@10": 0.1},
+            "c": {"planar/rep_auc": 60.0, "pose/maa@10": 0.2}}
+    text = format_table(rows)
+    assert "**70.00**" in text and "<u>60.00</u>" in text and "**30.00**" in text and "<u>20.00</u>" in text
+    assert text.splitlines()[0].startswith("| detector | Rep AUC | MS AUC | MMA AUC | MHA AUC | mAA@5")
+
+
+@pytest.mark.slow
+def test_cli_compare_with_a_checkpoint(tiny_data: dict, tmp_path: Path) -> None:
+    from hykey_lit.fit import main as fit_main
+
+    fit_main(["--config", "tiny", "--runs_dir", str(tmp_path / "runs"), "--wandb.enabled", "false", "--test", "false",
+              "--data.robotic_root", str(tiny_data["robotic"]), "--data.invivo_root", str(tiny_data["invivo"])])
+    ckpt = tmp_path / "runs" / "tiny" / "checkpoints" / "last.ckpt"
+    out = evaluate_main(["--compare", str(ckpt), "orb", "--data", str(tiny_data["robotic"]), "--step", "3",
+                         "--top-k", "128", "--out", str(tmp_path / "eval"), "--no-figures"])
+    assert set(out) == {"tiny", "orb"}
+    assert "| tiny |" in (tmp_path / "eval" / "compare.md").read_text()
+
+
+def test_exact_matches_from_depth_are_correct_for_true_correspondences(tiny_data: dict) -> None:
+    scene = open_scene(sorted(Path(tiny_data["robotic"]).glob("K1_*"))[0])
+    k = scene.K
+    r, t = scene.relative_pose(0, 2)
+    depth = scene.depth(0)
+    v, u = np.nonzero(depth[4:-4, 4:-4] > 0)
+    kp0 = np.stack([u + 4, v + 4], axis=1)[::7].astype(np.float64)
+    proj, _, _ = project_with_depth(kp0, depth, k, k, r, t)
+    record = {"frame0": scene.frame_ids[0], "frame2": scene.frame_ids[2], "K0": k, "K2": k, "R_02": r, "t_02": t,
+              "pred": [{"keypoints": kp0}, None, {"keypoints": proj}]}
+    identity = np.stack([np.arange(len(kp0))] * 2, axis=1)
+    good = exact_match_precision_recall(scene, record, identity)
+    shuffled = exact_match_precision_recall(scene, record, np.stack([np.arange(len(kp0)),
+                                                                     np.roll(np.arange(len(kp0)), 5)], axis=1))
+    assert good["exact_precision"] > 0.95 and good["exact_recall"] > 0.9
+    assert shuffled["exact_precision"] < 0.1
+
+
+@pytest.mark.parametrize("cls", [HSAlikeNet, HSSPNNet])
+def test_baselines_share_the_interface_and_train(cls: type, tiny_data: dict) -> None:
+    net = cls(channels=(8, 8, 16, 16), dim=16)
+    x = torch.rand(2, 16, 48, 64) * 0.6 + 0.2
+    x[0, :, :5] = 0
+    out = net(x)
+    assert out["scores"].shape == (2, 1, 48, 64) and out["descriptors"].shape == (2, 16, 48, 64)
+    assert torch.equal(out["valid"], intensity_mask(x)) and (out["scores"][0, :, :5] == 0).all()
+    found = net.eval().detect(x, top_k=20)
+    assert all(f["keypoints"].shape[0] <= 20 and f["descriptors"].shape[1] == 16 for f in found)
+    from hykey_lit.data import HyKeyDataModule
+
+    dm = HyKeyDataModule(robotic_root=str(tiny_data["robotic"]), batch_size=2, frames_per_epoch=2, num_workers=0,
+                         partner_stride=2, partner_max_offset=6)
+    module = HyKeyLitModule(network=net.train(), top_k=32)
+    losses = module.compute_losses(next(iter(dm.train_dataloader())), epi_weight=0.25)
+    sum(losses.values()).backward()
+    assert all(torch.isfinite(v) for v in losses.values())
+    assert sum(float(p.grad.abs().sum()) for p in net.parameters() if p.grad is not None) > 0
