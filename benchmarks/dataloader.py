@@ -28,6 +28,8 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=6)
     parser.add_argument("--batches", type=int, default=20)
     parser.add_argument("--no-step", action="store_true", help="skip timing the training step")
+    parser.add_argument("--step-batch", type=int, default=2,
+                        help="batch of the timed training step (the paper network at batch 6 needs > 24 GB on a CPU)")
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -43,9 +45,9 @@ def main() -> None:
                 next(loader)
             seconds = time.perf_counter() - start
             rows.append([f"loader, {workers} workers", f"{args.batch * args.batches / seconds:.2f}", ""])
-            print("  measured", rows[-1][0], flush=True)
+            print("  measured", rows[-1][0], rows[-1][1], "samples/s", flush=True)
     if not args.no_step:
-        batch = training_batch(args.batch, 272, 512)
+        batch = training_batch(args.step_batch, 272, 512)
         module = HyKeyLitModule().train()
 
         def step() -> None:
@@ -53,7 +55,8 @@ def main() -> None:
             sum(module.weights[n] * v for n, v in losses.items()).backward()
 
         m = measure(step, torch.device("cpu"), repeats=1)
-        rows.append(["training step (CPU, paper network)", f"{args.batch / m.seconds:.2f}", f"{m.seconds:.1f}"])
+        rows.append([f"training step, batch {args.step_batch} (CPU, paper network)",
+                     f"{args.step_batch / m.seconds:.2f}", f"{m.seconds:.1f}"])
     print_table(["what", "samples/s", "s/step"], rows)
 
 
