@@ -96,3 +96,49 @@ def test_planar_metric_class_averages_pairs() -> None:
     out = metric.compute()
     assert float(out["mma@1"]) == 0.5 and float(out["mma@3"]) == 1.0 and float(out["pairs"]) == 2
     assert float(out["mma_auc"]) == pytest.approx(75.0)
+
+
+def _ddp_metrics(rank: int, port: int, out: str) -> None:
+    import torch.distributed as dist
+
+    dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=2)
+    planar, pose = PlanarMetrics(thresholds=(1.0, 3.0)), PoseMetrics()
+    for pair in _pairs()[rank::2]:
+        planar.update(*pair)
+    pose.update([0.1, 180.0, 7.0, 30.0][rank::2])
+    result = {**{f"planar/{k}": float(v) for k, v in planar.compute().items()},
+              **{f"pose/{k}": float(v) for k, v in pose.compute().items()}}
+    if rank == 0:
+        torch.save(result, out)
+    dist.destroy_process_group()
+
+
+def _pairs() -> list[tuple]:
+    g = torch.Generator().manual_seed(5)
+    kp = grid_points()
+    desc = F.normalize(torch.randn(len(kp), 16, generator=g), dim=1)
+    shifts = [0.0, 2.0, 0.5, 4.0]
+    return [(kp, desc, kp + torch.tensor([s, 0.0]), desc, torch.eye(3), SIZE) for s in shifts]
+
+
+def test_metrics_agree_under_a_two_process_split(tmp_path) -> None:  # noqa: ANN001
+    import socket
+
+    import torch.multiprocessing as mp
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = str(tmp_path / "ddp.pt")
+    mp.spawn(_ddp_metrics, args=(port, out), nprocs=2, join=True)
+    split = torch.load(out)
+    planar, pose = PlanarMetrics(thresholds=(1.0, 3.0)), PoseMetrics()
+    for pair in _pairs():
+        planar.update(*pair)
+    pose.update([0.1, 180.0, 7.0, 30.0])
+    single = {**{f"planar/{k}": float(v) for k, v in planar.compute().items()},
+              **{f"pose/{k}": float(v) for k, v in pose.compute().items()}}
+    assert split.keys() == single.keys()
+    for key in single:
+        assert split[key] == pytest.approx(single[key]), key
+    assert single["planar/pairs"] == 4 and single["pose/maa@10"] == 0.5

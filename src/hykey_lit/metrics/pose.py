@@ -75,7 +75,11 @@ class PoseMetrics(Metric):
         self.errors.append(torch.as_tensor(errors, dtype=torch.float64, device=self.device).reshape(-1))
 
     def compute(self) -> dict[str, Tensor]:
-        errors = dim_zero_cat(self.errors) if self.errors else torch.zeros(0, dtype=torch.float64)
+        state = self.errors  # a list in one process; one concatenated tensor after a distributed sync
+        if isinstance(state, list):
+            errors = dim_zero_cat(state) if state else torch.zeros(0, dtype=torch.float64)
+        else:
+            errors = state.reshape(-1)
         e = errors.cpu().numpy()
         out: dict[str, Tensor] = {"pairs": torch.tensor(float(len(e)), dtype=torch.float64)}
         for t in self.thresholds:
