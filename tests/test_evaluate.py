@@ -99,3 +99,18 @@ def test_baselines_share_the_interface_and_train(cls: type, tiny_data: dict) -> 
     sum(losses.values()).backward()
     assert all(torch.isfinite(v) for v in losses.values())
     assert sum(float(p.grad.abs().sum()) for p in net.parameters() if p.grad is not None) > 0
+
+
+def test_rgb_baseline_uses_the_registered_rgb_frames(tiny_data: dict, tmp_path: Path) -> None:
+    from hykey_lit.evaluation import make_detector
+
+    config = EvalConfig(data=str(tiny_data["robotic"]), split="test", step=3, top_k=200, max_frames=4)
+    rgb = evaluate(make_detector("sift-rgb", 200), config, tmp_path / "rgb", figures=False, progress=False)
+    hsi = evaluate(make_detector("sift", 200), config, tmp_path / "hsi", figures=False, progress=False)
+    assert rgb["detector"] == "sift-rgb" and rgb["overall"]["planar/pairs"] == 4
+    assert rgb["overall"] != hsi["overall"]  # different input images
+    from hykey_lit.data import PairDataset
+
+    scene = open_scene(sorted(Path(tiny_data["robotic"]).glob("K3_*"))[0])
+    sample = PairDataset([scene], "robotic", True, augment_strength=0.0, partner_offset=3, with_rgb=True)[(0, 0)]
+    assert sample["rgb0"].shape == (3, 48, 64) and sample["rgb2"].shape == (3, 48, 64)

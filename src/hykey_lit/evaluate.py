@@ -59,7 +59,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(prog="python -m hykey_lit.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     group = parser.add_mutually_exclusive_group(required=True)
-    group.add_argument("--detector", help="a checkpoint of fit, or sift / orb")
+    group.add_argument("--detector", help="a checkpoint of fit, or sift / orb (pseudo-RGB of the cube), sift-rgb / "
+                                          "orb-rgb (the registered RGB frames)")
     group.add_argument("--compare", nargs="+", help="several detectors, one table")
     parser.add_argument("--data", required=True, help="a dataset root (or a folder with robotic/ and invivo/)")
     parser.add_argument("--split", default="test")

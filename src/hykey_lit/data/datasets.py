@@ -34,6 +34,8 @@ class PairDataset(Dataset):
         partner_stride, partner_max_offset: partner draw in training (``partner.choose_partner``).
         partner_offset: a fixed partner offset instead (evaluation: 25; it flips sign at the scene's end).
         seed: base seed; warps and augmentations depend on (seed, epoch, index).
+        with_rgb: add the registered RGB frames ``rgb0``/``rgb1``/``rgb2`` (3, H, W) where the scene has them
+            (evaluation of RGB baselines; ``rgb1`` is ``rgb0`` under the same homography).
     """
 
     def __init__(
@@ -50,8 +52,10 @@ class PairDataset(Dataset):
         seed: int = 42,
         mask_min: float = MASK_MIN_MEAN,
         mask_max: float = MASK_MAX_MEAN,
+        with_rgb: bool = False,
     ) -> None:
         self.scenes = list(scenes)
+        self.with_rgb = with_rgb
         self.source = source
         self.with_partner = with_partner
         self.warp = warp
@@ -113,6 +117,11 @@ class PairDataset(Dataset):
                 "t_02": torch.from_numpy(translation).to(torch.float32),
                 "frame2": scene.frame_ids[partner],
             })
+            if self.with_rgb and scene.has_rgb:
+                sample["rgb2"] = scene.rgb(partner)
+        if self.with_rgb and scene.has_rgb:
+            sample["rgb0"] = scene.rgb(position)
+            sample["rgb1"] = warp_images(sample["rgb0"].unsqueeze(0), h01.unsqueeze(0))[0][0]
         return sample
 
     def _valid(self, image: torch.Tensor) -> torch.Tensor:

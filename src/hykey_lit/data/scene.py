@@ -113,6 +113,24 @@ class Scene:
             raise SceneError(self.path, "scene has no poses (hsi_poses.csv)")
         return relative_pose(self.pose(i), self.pose(j))
 
+    @property
+    def has_rgb(self) -> bool:
+        """True when the scene has RGB frames registered to the cube grid (``pseudo_rgb/########.png``)."""
+        return (self.path / "pseudo_rgb").is_dir()
+
+    def rgb(self, i: int) -> torch.Tensor:
+        """(3, H, W) float32 RGB in [0, 1] registered to the cube's pixel grid (``pseudo_rgb/``)."""
+        import cv2
+
+        path = self.path / "pseudo_rgb" / f"{self.frame_ids[i]:08d}.png"
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if image is None:
+            raise SceneError(path, "missing or unreadable registered RGB frame")
+        if image.shape[:2] != self.cube_size:
+            raise SceneError(path, f"RGB size {image.shape[:2]} differs from the cube's {self.cube_size}")
+        rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255
+        return torch.from_numpy(rgb).permute(2, 0, 1).contiguous()
+
     def depth(self, i: int) -> np.ndarray:
         """(H, W) float32 z-depth in metres in the camera frame (0 where no surface), from ``depth/``."""
         if not self.has_depth:

@@ -51,13 +51,14 @@ def _cache_key(identity: dict[str, Any], config: EvalConfig) -> str:
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 
-def _datasets(config: EvalConfig) -> list[tuple[str, Any, list[int]]]:
+def _datasets(config: EvalConfig, with_rgb: bool = False) -> list[tuple[str, Any, list[int]]]:
     roots = dataset_roots(config.data)
     dm = HyKeyDataModule(robotic_root=roots.get("robotic"), invivo_root=roots.get("invivo"), warp=config.warp,
                          eval_partner_offset=config.step, num_workers=0, seed=config.seed)
     out = []
     for source in roots:
         ds = dm.dataset(source, config.split)
+        ds.with_rgb = with_rgb
         out.append((source, ds, evenly_spaced(len(ds), config.max_frames)))
     return out
 
@@ -70,10 +71,14 @@ def export_predictions(detector: Any, config: EvalConfig, cache_dir: Path, overw
     if path.exists() and not overwrite:
         return torch.load(path, weights_only=False)
     records = []
-    jobs = [(source, ds, i) for source, ds, indices in _datasets(config) for i in indices]
+    rgb = getattr(detector, "modality", "hsi") == "rgb"
+    jobs = [(source, ds, i) for source, ds, indices in _datasets(config, rgb) for i in indices]
     for source, ds, i in tqdm(jobs, desc=f"evaluate {detector.name}", unit="pair", disable=not progress):
         sample = ds[(i, 0)]
-        cubes = [sample["image0"], sample["image1"]] + ([sample["image2"]] if "image2" in sample else [])
+        if rgb and "rgb0" not in sample:
+            raise ValueError(f"{detector.name}: scene {sample['scene']} has no registered RGB (pseudo_rgb/)")
+        key = "rgb" if rgb else "image"
+        cubes = [sample[f"{key}0"], sample[f"{key}1"]] + ([sample[f"{key}2"]] if "image2" in sample else [])
         found = detector.detect(cubes)
         record = {"source": source, "scene": sample["scene"], "frame0": sample["frame0"],
                   "H_01": sample["H_01"].double().numpy(), "size": tuple(sample["image0"].shape[-2:]),

@@ -43,24 +43,32 @@ class LearnedDetector:
 
 
 class ClassicalDetector:
-    """SIFT or ORB (OpenCV) on the grey level of the pseudo-RGB (597/532/459 nm) rendering of the cube.
+    """SIFT or ORB (OpenCV) on the grey level of the pseudo-RGB (597/532/459 nm) rendering of the cube, or with
+    ``modality="rgb"`` on the scene's registered RGB frames (``sift-rgb``, ``orb-rgb``).
 
     SIFT descriptors are L2-normalised and matched by mutual nearest cosine; ORB's binary descriptors by
     mutual nearest Hamming distance (cross-checked brute force)."""
 
-    def __init__(self, kind: str, top_k: int = 1024) -> None:
+    def __init__(self, kind: str, top_k: int = 1024, modality: str = "hsi") -> None:
         if kind not in ("sift", "orb"):
             raise ValueError(f"unknown classical detector {kind!r}: sift or orb")
-        self.kind, self.top_k, self.name = kind, top_k, kind
+        if modality not in ("hsi", "rgb"):
+            raise ValueError(f"modality must be hsi or rgb, got {modality!r}")
+        self.kind, self.top_k, self.modality = kind, top_k, modality
+        self.name = kind if modality == "hsi" else f"{kind}-rgb"
         self._cv = cv2.SIFT_create(nfeatures=top_k) if kind == "sift" else cv2.ORB_create(nfeatures=top_k)
 
     def identity(self) -> dict[str, Any]:
-        return {"kind": self.kind, "top_k": self.top_k, "opencv": cv2.__version__}
+        return {"kind": self.kind, "modality": self.modality, "top_k": self.top_k, "opencv": cv2.__version__}
 
     def detect(self, cubes: list[torch.Tensor]) -> list[dict[str, np.ndarray]]:
         out = []
         for cube in cubes:
-            grey = cv2.cvtColor(pseudo_rgb(cube), cv2.COLOR_RGB2GRAY)
+            if cube.shape[0] == 3:  # a registered RGB frame in [0, 1]
+                rgb = (cube.clamp(0, 1) * 255).to(torch.uint8).permute(1, 2, 0).numpy()
+            else:
+                rgb = pseudo_rgb(cube)
+            grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
             kps, desc = self._cv.detectAndCompute(grey, None)
             points = np.array([k.pt for k in kps], dtype=np.float64).reshape(-1, 2)
             if desc is None:
@@ -81,7 +89,10 @@ class ClassicalDetector:
 
 
 def make_detector(spec: str, top_k: int = 1024, device: str = "cpu") -> LearnedDetector | ClassicalDetector:
-    """``sift``, ``orb`` or a checkpoint path."""
-    if spec.lower() in ("sift", "orb"):
-        return ClassicalDetector(spec.lower(), top_k)
+    """``sift``, ``orb`` (on the cube's pseudo-RGB), ``sift-rgb``, ``orb-rgb`` (registered RGB) or a checkpoint."""
+    name = spec.lower()
+    if name in ("sift", "orb"):
+        return ClassicalDetector(name, top_k)
+    if name in ("sift-rgb", "orb-rgb"):
+        return ClassicalDetector(name[:-4], top_k, modality="rgb")
     return LearnedDetector(spec, top_k, device)
