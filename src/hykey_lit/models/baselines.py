@@ -22,11 +22,18 @@ def _conv(cin: int, cout: int) -> nn.Sequential:
 
 
 class _DetectorDefaults(DenseKeypointNet):
-    def _common(self, bands: int, dim: int, radius: int, temperature: float, top_k: int) -> None:
+    def _common(self, bands: int, channels: tuple[int, ...], dim: int, radius: int, temperature: float,
+                top_k: int) -> tuple[int, ...]:
+        """Store the detection settings and the constructor arguments (for checkpoints); returns channels."""
         if bands < 1:
             raise ValueError(f"bands must be >= 1, got {bands}")
+        if len(channels) != 4 or min(channels) < 1:
+            raise ValueError(f"{type(self).__name__} needs four positive stage widths, got {channels}")
         self.bands, self.dim, self.radius, self.temperature, self.top_k = bands, dim, radius, temperature, top_k
         self.mask_min, self.mask_max = MASK_MIN_MEAN, MASK_MAX_MEAN
+        self.init_args = {"bands": bands, "channels": list(channels), "dim": dim, "radius": radius,
+                          "temperature": temperature, "top_k": top_k}
+        return tuple(channels)
 
 
 class HSAlikeNet(_DetectorDefaults):
@@ -37,10 +44,7 @@ class HSAlikeNet(_DetectorDefaults):
     def __init__(self, bands: int = 16, channels: tuple[int, int, int, int] = (32, 64, 128, 128), dim: int = 128,
                  radius: int = 2, temperature: float = 0.1, top_k: int = 1024) -> None:
         super().__init__()
-        self._common(bands, dim, radius, temperature, top_k)
-        self.init_args = {"bands": bands, "channels": list(channels), "dim": dim, "radius": radius,
-                          "temperature": temperature, "top_k": top_k}
-        c1, c2, c3, c4 = channels
+        c1, c2, c3, c4 = self._common(bands, channels, dim, radius, temperature, top_k)
         self.block1 = nn.Sequential(_conv(bands, c1), _conv(c1, c1))
         self.block2 = nn.Sequential(_conv(c1, c2), _conv(c2, c2))
         self.block3 = nn.Sequential(_conv(c2, c3), _conv(c3, c3))
@@ -66,10 +70,7 @@ class HSSPNNet(_DetectorDefaults):
     def __init__(self, bands: int = 16, channels: tuple[int, int, int, int] = (64, 64, 128, 128), dim: int = 128,
                  radius: int = 2, temperature: float = 0.1, top_k: int = 1024) -> None:
         super().__init__()
-        self._common(bands, dim, radius, temperature, top_k)
-        self.init_args = {"bands": bands, "channels": list(channels), "dim": dim, "radius": radius,
-                          "temperature": temperature, "top_k": top_k}
-        c1, c2, c3, c4 = channels
+        c1, c2, c3, c4 = self._common(bands, channels, dim, radius, temperature, top_k)
         self.encoder = nn.Sequential(
             _conv(bands, c1), _conv(c1, c1), nn.MaxPool2d(2), _conv(c1, c2), _conv(c2, c2), nn.MaxPool2d(2),
             _conv(c2, c3), _conv(c3, c3), nn.MaxPool2d(2), _conv(c3, c4), _conv(c4, c4))
