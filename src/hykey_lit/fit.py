@@ -104,7 +104,6 @@ class HyKeyCLI(LightningCLI):
         trainer_config = {**self._get(self.config_init, "trainer", default={}), **kwargs}
         if trainer_config.get("logger") is not False:
             trainer_config["logger"] = loggers
-        trainer_config.setdefault("default_root_dir", str(run_dir))
         trainer_config["default_root_dir"] = str(run_dir)
         extra = [self._get(self.config_init, c) for c in self._parser(self.subcommand).callback_keys]
         return self._instantiate_trainer(trainer_config, extra + callbacks)
