@@ -21,7 +21,7 @@ from kornia.geometry.epipolar import sampson_epipolar_distance
 
 from .data import PairDataset, open_scene, warp_points
 from .evaluation import make_detector
-from .training.figures import fundamental_from_pose
+from .geometry import fundamental_from_pose
 from .viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 
 

@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 from ..data import HyKeyDataModule, discover_scenes, open_scene, warp_points
 from ..data.samplers import evenly_spaced
+from ..geometry import fundamental_from_pose
 from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics, pair_pose_error, planar_pair_metrics
 from ..metrics.pose import FAILURE_DEG
 from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
@@ -176,8 +177,6 @@ def _figures(detector: Any, config: EvalConfig, records: list[dict[str, Any]], p
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from ..training.figures import fundamental_from_pose
 
     folder.mkdir(parents=True, exist_ok=True)
     datasets = {s: ds for s, ds, _ in _datasets(config)}

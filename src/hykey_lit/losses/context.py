@@ -7,10 +7,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
-import torch
-from kornia.geometry.epipolar import essential_from_Rt, fundamental_from_essential
 from torch import Tensor
 
+from ..geometry import fundamental_from_pose
 from .correspondences import PlanarCorrespondences, planar_correspondences
 from .keypoints import KeypointSet
 
@@ -60,8 +59,4 @@ class LossContext:
     def fundamental02(self) -> Tensor:
         """(B2, 3, 3) F with x2^T F x0 = 0, from the ground-truth pose: F = K2^-T [t]x R K0^-1."""
         assert self.R_02 is not None and self.t_02 is not None and self.K0 is not None and self.K2 is not None
-        b = self.R_02.shape[0]
-        eye = torch.eye(3, device=self.R_02.device, dtype=self.R_02.dtype).expand(b, 3, 3)
-        zero = torch.zeros(b, 3, 1, device=self.R_02.device, dtype=self.R_02.dtype)
-        essential = essential_from_Rt(eye, zero, self.R_02, self.t_02.view(b, 3, 1))
-        return fundamental_from_essential(essential, self.K0, self.K2)
+        return fundamental_from_pose(self.K0, self.K2, self.R_02, self.t_02)

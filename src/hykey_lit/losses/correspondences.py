@@ -36,7 +36,8 @@ class PlanarCorrespondences:
     nn10: Tensor
 
 
-def _in_image(points: Tensor, height: int, width: int) -> Tensor:
+def in_image(points: Tensor, height: int, width: int) -> Tensor:
+    """(..., 2) pixels -> (...) bool: inside [0, W-1] x [0, H-1]."""
     x, y = points[..., 0], points[..., 1]
     return (x >= 0) & (x <= width - 1) & (y >= 0) & (y <= height - 1)
 
@@ -66,8 +67,8 @@ def planar_correspondences(points0: Tensor, valid0: Tensor, points1: Tensor, val
     h, w = size
     warped01 = warp_points(points0, h01)
     warped10 = warp_points(points1, torch.linalg.inv(h01.double()).to(h01.dtype))
-    inside0 = valid0 & _in_image(warped01, h, w)
-    inside1 = valid1 & _in_image(warped10, h, w)
+    inside0 = valid0 & in_image(warped01, h, w)
+    inside1 = valid1 & in_image(warped10, h, w)
     diff0 = points0.unsqueeze(2) - warped10.unsqueeze(1)  # (B, K0, K1, 2) in view 0
     diff1 = warped01.unsqueeze(2) - points1.unsqueeze(1)  # in view 1
     pair_ok = inside0.unsqueeze(2) & inside1.unsqueeze(1)

@@ -12,16 +12,12 @@ from torch import Tensor
 from torchmetrics import Metric
 
 from ..data.homography import warp_points
-from ..losses.correspondences import mutual_nearest
+from ..losses.correspondences import in_image, mutual_nearest
 from .auc import threshold_auc
 from .matching import mutual_nearest_matches
 
 THRESHOLDS = (1.0, 3.0, 5.0, 10.0, 20.0)
 PLANAR_KEYS = ("rep", "ms", "mma", "mha")
-
-
-def _inside(points: Tensor, height: int, width: int) -> Tensor:
-    return (points[:, 0] >= 0) & (points[:, 0] <= width - 1) & (points[:, 1] >= 0) & (points[:, 1] <= height - 1)
 
 
 def planar_pair_metrics(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, h01: Tensor,
@@ -44,7 +40,7 @@ def planar_pair_metrics(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, 
     h10 = torch.linalg.inv(h01)
     w01 = warp_points(kp0[None], h01[None])[0]
     w10 = warp_points(kp1[None], h10[None])[0]
-    cov0, cov1 = _inside(w01, h, w), _inside(w10, h, w)
+    cov0, cov1 = in_image(w01, h, w), in_image(w10, h, w)
     n_cov = 0.5 * (int(cov0.sum()) + int(cov1.sum()))
     if n_cov > 0 and cov0.any() and cov1.any():
         a, b = kp0[cov0], kp1[cov1]
@@ -60,7 +56,7 @@ def planar_pair_metrics(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, 
         return out
     m0, m1 = kp0[matches[:, 0]], kp1[matches[:, 1]]
     proj = warp_points(m0[None], h01[None])[0]
-    inb = _inside(proj, h, w)
+    inb = in_image(proj, h, w)
     err = (proj - m1).norm(dim=1)[inb].numpy()
     inliers = np.array([(err <= t).sum() for t in thresholds], dtype=np.float64)
     out["ms"] = inliers / max(n_cov, 1)

@@ -7,10 +7,11 @@ from typing import Any
 
 import numpy as np
 import torch
-from kornia.geometry.epipolar import essential_from_Rt, fundamental_from_essential, sampson_epipolar_distance
+from kornia.geometry.epipolar import sampson_epipolar_distance
 from torch import nn
 
 from ..data.homography import warp_points
+from ..geometry import fundamental_from_pose
 from ..metrics import mutual_nearest_matches
 from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 
@@ -21,13 +22,6 @@ def _score_image(scores: torch.Tensor) -> np.ndarray:
     cmap = matplotlib.colormaps["magma"]
     s = scores[0].float().cpu().numpy()
     return (cmap(s / max(float(s.max()), 1e-8))[..., :3] * 255).astype(np.uint8)
-
-
-def fundamental_from_pose(k0: torch.Tensor, k2: torch.Tensor, r: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    """(3, 3) F with x2^T F x0 = 0 for X2 = R X0 + t."""
-    eye, zero = torch.eye(3, dtype=r.dtype)[None], torch.zeros(1, 3, 1, dtype=r.dtype)
-    e = essential_from_Rt(eye, zero, r[None], t.view(1, 3, 1))
-    return fundamental_from_essential(e, k0[None], k2[None])[0]
 
 
 def training_figures(network: nn.Module, batch: dict[str, Any], top_k: int) -> dict[str, np.ndarray]:
