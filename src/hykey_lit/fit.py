@@ -16,6 +16,7 @@ import os
 import subprocess
 import sys
 import warnings
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -58,7 +59,14 @@ def git_commit() -> str | None:
 
 
 class HyKeyCLI(LightningCLI):
-    """LightningCLI with run folders, W&B + CSV loggers and the checkpoint callbacks built in."""
+    """LightningCLI with run folders, W&B + CSV loggers and the checkpoint callbacks built in.
+
+    ``extra_callbacks`` are added to the trainer's callbacks (the sweeps' pruning callback).
+    """
+
+    def __init__(self, *args: Any, extra_callbacks: list[Any] | None = None, **kwargs: Any) -> None:
+        self.extra_callbacks = list(extra_callbacks or [])
+        super().__init__(*args, **kwargs)
 
     def add_arguments_to_parser(self, parser: Any) -> None:
         parser.add_argument("--run_name", default="demo", help="outputs go to <runs_dir>/<run_name>/")
@@ -70,6 +78,7 @@ class HyKeyCLI(LightningCLI):
         parser.add_argument("--early_stopping_patience", default=None, type=int,
                             help="stop after this many validations without val/score improving")
         parser.add_argument("--wandb.project", default="hykey")
+        parser.add_argument("--wandb.name", default=None, type=str | None, help="W&B run name (default: run_name)")
         parser.add_argument("--wandb.group", default=None, type=str | None)
         parser.add_argument("--wandb.tags", default=[], type=list[str])
         parser.add_argument("--wandb.job_type", default="train")
@@ -86,12 +95,13 @@ class HyKeyCLI(LightningCLI):
         loggers: list[Any] = [CSVLogger(str(run_dir), name="csv", version="")]
         if cfg["wandb"]["enabled"]:
             mode = wandb_mode()
-            wandb = WandbLogger(project=cfg["wandb"]["project"], name=cfg["run_name"], save_dir=str(run_dir),
-                                group=cfg["wandb"]["group"], tags=list(cfg["wandb"]["tags"]),
+            wandb = WandbLogger(project=cfg["wandb"]["project"], name=cfg["wandb"]["name"] or cfg["run_name"],
+                                save_dir=str(run_dir), group=cfg["wandb"]["group"], tags=list(cfg["wandb"]["tags"]),
                                 job_type=cfg["wandb"]["job_type"], offline=mode == "offline",
                                 mode=None if mode == "offline" else mode)
             loggers.append(wandb)
         callbacks: list[Any] = [
+            *self.extra_callbacks,
             ModelCheckpoint(dirpath=str(run_dir / "checkpoints"), monitor="val/score", mode="max",
                             save_top_k=cfg["checkpoint"]["save_top_k"], save_last=True,
                             filename="epoch{epoch:03d}-score{val/score:.4f}", auto_insert_metric_name=False,
@@ -109,56 +119,99 @@ class HyKeyCLI(LightningCLI):
         return self._instantiate_trainer(trainer_config, extra + callbacks)
 
 
-def _print_table(metrics: dict[str, float], path: Path) -> None:
+def _print_table(metrics: dict[str, float], path: Path, show: bool = True) -> None:
     rows = [(k, v) for k, v in sorted(metrics.items()) if not k.endswith("pairs")]
     width = max(len(k) for k, _ in rows) if rows else 10
     lines = [f"| {'metric'.ljust(width)} | value  |", f"|{'-' * (width + 2)}|--------|"]
     lines += [f"| {k.ljust(width)} | {v:.4f} |" for k, v in rows]
     table = "\n".join(lines)
-    print(table)
+    if show:
+        print(table)
     path.write_text(table + "\n")
 
 
-def main(args: list[str] | None = None) -> dict[str, float] | None:
-    argv = list(sys.argv[1:] if args is None else args)
+@dataclass
+class FitOutcome:
+    """What one run produced: where it lives, its best checkpoint and score, its W&B run, its test metrics."""
+
+    run_dir: Path
+    config: dict[str, Any]
+    best_checkpoint: str | None = None
+    best_val_score: float | None = None
+    wandb_run_id: str | None = None
+    wandb_run_path: str | None = None
+    test_results: dict[str, float] | None = None
+    epochs_run: int = 0
+
+
+def _with_default_config(argv: list[str]) -> list[str]:
     if not any(a == "--config" or a.startswith("--config=") for a in argv) and not any(
             a in ("-h", "--help") for a in argv):
         argv = ["--config", packaged_config("demo")] + argv
-    argv = [packaged_config(a) if i > 0 and argv[i - 1] == "--config" else a for i, a in enumerate(argv)]
+    return [packaged_config(a) if i > 0 and argv[i - 1] == "--config" else a for i, a in enumerate(argv)]
+
+
+def run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None = None,
+            announce: bool = True) -> FitOutcome:
+    """One run: fit, then test the best checkpoint. ``args`` is a command line (the demo config is prepended
+    when it names none) or a complete config as a dict (what the sweeps build)."""
+    if isinstance(args, dict):
+        cli_args: list[str] | dict[str, Any] = args
+    else:
+        cli_args = _with_default_config(list(args))
     # the command line is passed on as ``args`` (with the default config prepended): that is intended here
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
-    cli = HyKeyCLI(HyKeyLitModule, HyKeyDataModule, run=False, args=argv, save_config_kwargs={"overwrite": True},
-                   parser_kwargs={"prog": "python -m hykey_lit.fit"})
+    cli = HyKeyCLI(HyKeyLitModule, HyKeyDataModule, run=False, args=cli_args, save_config_kwargs={"overwrite": True},
+                   parser_kwargs={"prog": "python -m hykey_lit.fit"}, extra_callbacks=callbacks)
     run_dir = cli.run_dir
+    config = json.loads(json.dumps(cli.config.as_dict(), default=str))
+    outcome = FitOutcome(run_dir=run_dir, config=config)
     for logger in cli.trainer.loggers:
-        if isinstance(logger, WandbLogger):
-            logger.experiment.config.update({"config": json.loads(json.dumps(cli.config.as_dict(), default=str)),
-                                             "git_commit": git_commit()}, allow_val_change=True)
+        if isinstance(logger, WandbLogger) and cli.trainer.is_global_zero:  # other DDP ranks hold a dummy run
+            logger.experiment.config.update({"config": config, "git_commit": git_commit()}, allow_val_change=True)
+            outcome.wandb_run_id = logger.experiment.id
     ckpt_path = cli.config["ckpt_path"]
     if ckpt_path == "last":
         ckpt_path = str(run_dir / "checkpoints" / "last.ckpt")
         if not Path(ckpt_path).exists():
             raise SystemExit(f"--ckpt_path last: no {ckpt_path} to resume from")
-    cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt_path)
-    results = None
-    if cli.config["test"] and not cli.trainer.fast_dev_run:
+    try:
+        cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt_path)
+        outcome.epochs_run = cli.trainer.current_epoch
         callback = cli.trainer.checkpoint_callback
-        best = callback.best_model_path if callback is not None and callback.best_model_path else None
-        cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best)
-        results = getattr(cli.model, "test_results", None)
-        if results:
-            (run_dir / "test_metrics.json").write_text(json.dumps(results, indent=1))
-            print(f"\ntest metrics of {best or 'the final weights'}:")
-            _print_table(results, run_dir / "test_metrics.md")
-    for logger in cli.trainer.loggers:
-        if isinstance(logger, WandbLogger):
-            import wandb
+        if callback is not None and callback.best_model_path:
+            outcome.best_checkpoint = callback.best_model_path
+            score = callback.best_model_score
+            outcome.best_val_score = float(score) if score is not None else None
+        if cli.config["test"] and not cli.trainer.fast_dev_run:
+            best = outcome.best_checkpoint
+            cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best, verbose=announce)
+            results = getattr(cli.model, "test_results", None)
+            if results:
+                outcome.test_results = results
+                (run_dir / "test_metrics.json").write_text(json.dumps(results, indent=1))
+                if announce:
+                    print(f"\ntest metrics of {best or 'the final weights'}:")
+                _print_table(results, run_dir / "test_metrics.md", show=announce)
+    finally:
+        # a run that raised still closes its W&B run, so the next run (a sweep's next trial) starts clean
+        for logger in cli.trainer.loggers:
+            if isinstance(logger, WandbLogger):
+                import wandb
 
-            run_path = Path(wandb.run.dir).parent if wandb.run is not None else run_dir / "wandb"
-            wandb.finish()
-            print(f"\nW&B run: {run_path}\n  upload it with: wandb sync {run_path}")
-    print(f"run folder: {run_dir}")
-    return results
+                run_path = Path(wandb.run.dir).resolve().parent if wandb.run is not None else run_dir / "wandb"
+                outcome.wandb_run_path = str(run_path)
+                wandb.finish()
+                if announce:
+                    print(f"\nW&B run: {run_path}\n  upload it with: wandb sync {run_path}")
+    if announce:
+        print(f"run folder: {run_dir}")
+    return outcome
+
+
+def main(args: list[str] | None = None) -> dict[str, float] | None:
+    """The command line entry point; returns the test metrics (None when not tested)."""
+    return run_fit(list(sys.argv[1:] if args is None else args)).test_results
 
 
 if __name__ == "__main__":

@@ -1,0 +1,139 @@
+"""``python -m hykey_lit.sweep run|status|report FILE``: the paper's ablations and open searches with Optuna.
+
+  run FILE [--scale tiny|demo|paper] [--storage URL] [--workers N] [--max-trials N] [--set KEY=VALUE ...]
+      create the study (once), queue the grid's cells, run workers until the grid is done or the budget spent.
+      Rerun the same command to continue: finished cells are kept, an interrupted trial resumes from last.ckpt.
+      On several machines: the same command with one --storage postgresql://... on each.
+  status FILE   trials by state, best so far, time used, errors.
+  report FILE   the study as the paper's Table 1 (markdown + LaTeX), a PNG plot and a W&B summary run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from .spec import SCALES, SweepSpec, SweepSpecError, load_spec
+from .study import enqueue_grid, open_study
+from .trial_config import parse_sets, trial_config
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m hykey_lit.sweep", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in ("run", "worker", "status", "report"):
+        p = sub.add_parser(name, help=argparse.SUPPRESS if name == "worker" else None)
+        p.add_argument("file", type=Path, help="a sweep file: ablations/*.yaml or sweeps/*.yaml")
+        p.add_argument("--scale", choices=SCALES, default=None,
+                       help="base config: tiny (seconds), demo (CPU minutes), paper (GPU); default: the file's base")
+        p.add_argument("--storage", default=None, help="Optuna storage URL (default: the file's storage, SQLite)")
+        if name in ("run", "worker"):
+            p.add_argument("--max-trials", type=int, default=None, help="stop each worker after N trials")
+            p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                           help="override a config key in every trial (YAML value), e.g. trainer.max_epochs=2")
+        if name == "run":
+            p.add_argument("--workers", type=int, default=1, help="parallel worker processes on this machine")
+            p.add_argument("--retry-failed", action="store_true", help="queue cells whose trial raised again")
+        if name == "report":
+            p.add_argument("--out", type=Path, default=None, help="folder (default: <runs_dir>/<study>/report)")
+            p.add_argument("--no-wandb", action="store_true", help="do not log the W&B summary run")
+    return parser
+
+
+def _prepare_data(spec: SweepSpec, args: argparse.Namespace) -> None:
+    """Generate the synthetic dataset before workers start, so that they do not race to write it."""
+    from ..data import HyKeyDataModule
+
+    config = trial_config(spec, args.scale, {}, parse_sets(args.set))
+    data = dict(config.get("data") or {})
+    if data.get("synthetic"):
+        HyKeyDataModule(**data).prepare_data()
+
+
+def _spawn_workers(args: argparse.Namespace, storage: str | None) -> int:
+    n = args.workers
+    gpus = _visible_gpus()
+    procs = []
+    for i in range(n):
+        cmd = [sys.executable, "-m", "hykey_lit.sweep", "worker", str(args.file)]
+        if args.scale:
+            cmd += ["--scale", args.scale]
+        if storage:
+            cmd += ["--storage", storage]
+        if args.max_trials is not None:
+            cmd += ["--max-trials", str(args.max_trials)]
+        for item in args.set:
+            cmd += ["--set", item]
+        env = dict(os.environ)
+        if gpus:
+            env["CUDA_VISIBLE_DEVICES"] = gpus[i % len(gpus)]  # one trial per GPU
+        else:
+            env["HYKEY_SWEEP_THREADS"] = str(max(1, (os.cpu_count() or 1) // n))  # share the cores
+        procs.append(subprocess.Popen(cmd, env=env))
+    try:
+        codes = [p.wait() for p in procs]
+    except KeyboardInterrupt:
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        codes = [p.wait() for p in procs]
+    return max(codes) if codes else 0
+
+
+def _visible_gpus() -> list[str]:
+    visible = os.environ.get("CUDA_VISIBLE_DEVICES")
+    if visible is not None:
+        return [g for g in visible.split(",") if g.strip()]
+    try:
+        import torch
+
+        return [str(i) for i in range(torch.cuda.device_count())]
+    except Exception:  # noqa: BLE001 - no CUDA is fine: CPU workers
+        return []
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        spec = load_spec(args.file)
+        sets = parse_sets(getattr(args, "set", []))
+    except (SweepSpecError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    from .report import status_text, write_report
+    from .worker import work
+
+    if args.command == "status":
+        print(status_text(spec, open_study(spec, args.scale, args.storage)))
+        return 0
+    if args.command == "report":
+        study = open_study(spec, args.scale, args.storage)
+        out = args.out or Path(spec.runs_dir) / study.study_name / "report"
+        paths = write_report(spec, study, out, log_wandb=not args.no_wandb)
+        print(paths["markdown"].read_text())
+        print("\n".join(f"{k}: {v}" for k, v in paths.items()))
+        return 0
+    if args.command == "worker":
+        work(spec, args.scale, args.storage, sets, args.max_trials)
+        return 0
+    # run: the study and its queue exist before any worker starts
+    study = open_study(spec, args.scale, args.storage)
+    if spec.is_grid:
+        queued = enqueue_grid(study, spec, retry_failed=args.retry_failed)
+        print(f"[{study.study_name}] {len(spec.cells)} cells; queued now: {', '.join(queued) or 'none'}")
+    _prepare_data(spec, args)
+    code = 0
+    if args.workers <= 1:
+        work(spec, args.scale, args.storage, sets, args.max_trials)
+    else:
+        code = _spawn_workers(args, args.storage)
+    print(status_text(spec, study))
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,253 @@
+"""``sweep status`` and ``sweep report``: a study as text, as the paper's Table 1 (markdown and LaTeX), as a plot.
+
+The table has one row per grid cell in the sweep file's order (the latest completed trial of the cell), the
+terms enabled (``x``), and the report metrics of the file (default: test Rep AUC, MS AUC, mAA@10 in %); in each
+metric column the best value is bold and the second underlined, as in the paper.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import optuna
+from optuna.trial import FrozenTrial, TrialState
+
+from ..losses.terms import PAPER_WEIGHTS
+from .spec import SCALES, SweepSpec
+from .study import ERROR, cell_of, trials_by_state
+from .trial_config import get_dotted, trial_config
+
+TERMS = ("pk", "rp", "rel", "desc", "epi")
+
+
+@dataclass
+class Row:
+    name: str
+    label: str
+    columns: dict[str, str]  # descriptive columns: terms enabled, warm-up, parameter values
+    metrics: dict[str, float | None]
+    trial: FrozenTrial | None
+    x: float | None = None  # the schedule plot's abscissa (warm-up epochs), None for never / two-stage
+
+
+def _duration(t: FrozenTrial) -> float:
+    if t.datetime_start is None:
+        return 0.0
+    end = t.datetime_complete or dt.datetime.now()
+    return (end - t.datetime_start).total_seconds()
+
+
+def _latest_complete(study: optuna.Study) -> dict[str, FrozenTrial]:
+    out: dict[str, FrozenTrial] = {}
+    for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        cell = cell_of(t)
+        if cell is not None and (cell not in out or t.number > out[cell].number):
+            out[cell] = t
+    return out
+
+
+def _terms(config: dict[str, Any]) -> dict[str, str]:
+    marks = {}
+    for term in TERMS:
+        weight = get_dotted(config, f"model.weights.{term}", PAPER_WEIGHTS[term])
+        on = float(weight) > 0
+        if term == "epi" and get_dotted(config, "model", {}).get("epi_warmup_epochs", 5) is None:
+            on = False  # the schedule never switches it on (HyKey-noPE)
+        marks[term] = "x" if on else ""
+    return marks
+
+
+def _metrics(spec: SweepSpec, trial: FrozenTrial | None) -> dict[str, float | None]:
+    test = trial.user_attrs.get("test", {}) if trial is not None else {}
+    return {m.label: (float(test[m.key]) * m.scale if m.key in test else None) for m in spec.report_metrics}
+
+
+def table_rows(spec: SweepSpec, study: optuna.Study) -> list[Row]:
+    rows: list[Row] = []
+    if spec.is_grid:
+        done = _latest_complete(study)
+        scale = study.user_attrs.get("scale")
+        for cell in spec.cells:
+            trial = done.get(cell.name)
+            # the design of the cell (what its trial ran, or will run)
+            config = trial.user_attrs["config"] if trial is not None and "config" in trial.user_attrs else \
+                trial_config(spec, scale if scale in SCALES else None, {**cell.overrides, **(cell.then or {})})
+            columns: dict[str, str] = {}
+            x = None
+            if spec.report_layout == "terms":
+                columns = _terms(config)
+            elif spec.report_layout == "schedule":
+                warmup = get_dotted(config, "model.epi_warmup_epochs", 5)
+                if cell.then is not None:
+                    columns["L_epi from"] = "two-stage"
+                elif warmup is None:
+                    columns["L_epi from"] = "never"
+                else:
+                    columns["L_epi from"] = f"epoch {warmup:g}"
+                    x = float(warmup)
+            rows.append(Row(cell.name, cell.label or cell.name, columns, _metrics(spec, trial), trial, x))
+        return rows
+    trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    trials.sort(key=lambda t: t.value if t.value is not None else 0, reverse=spec.direction == "maximize")
+    for t in trials:
+        columns = {p.key.split(".")[-1]: f"{t.params[p.key]:.3g}" if isinstance(t.params.get(p.key), float)
+                   else str(t.params.get(p.key)) for p in spec.params}
+        rows.append(Row(f"trial-{t.number}", f"trial {t.number}", columns, _metrics(spec, t), t))
+    return rows
+
+
+def _ranks(rows: list[Row], label: str) -> tuple[float | None, float | None]:
+    values = sorted({r.metrics[label] for r in rows if r.metrics[label] is not None}, reverse=True)
+    return (values[0] if values else None, values[1] if len(values) > 1 else None)
+
+
+def _cells(rows: list[Row], spec: SweepSpec, bold: str, underline: str) -> tuple[list[str], list[list[str]]]:
+    header = (["", *rows[0].columns] if rows else [""]) + [m.label for m in spec.report_metrics]
+    ranks = {m.label: _ranks(rows, m.label) for m in spec.report_metrics}
+    body = []
+    for r in rows:
+        line = [r.label, *r.columns.values()]
+        for m in spec.report_metrics:
+            v = r.metrics[m.label]
+            if v is None:
+                line.append("-")
+                continue
+            text = f"{v:.2f}"
+            first, second = ranks[m.label]
+            if first is not None and round(v, 2) == round(first, 2):
+                text = bold.format(text)
+            elif second is not None and round(v, 2) == round(second, 2):
+                text = underline.format(text)
+            line.append(text)
+        body.append(line)
+    return header, body
+
+
+def markdown_table(spec: SweepSpec, rows: list[Row]) -> str:
+    header, body = _cells(rows, spec, "**{}**", "<u>{}</u>")
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(line) + " |" for line in body]
+    return "\n".join(lines)
+
+
+def latex_table(spec: SweepSpec, rows: list[Row]) -> str:
+    header, body = _cells(rows, spec, r"\textbf{{{}}}", r"\underline{{{}}}")
+
+    def esc(s: str) -> str:
+        return s.replace("_", r"\_").replace("%", r"\%").replace("&", r"\&").replace("@", "@")
+
+    n_desc = len(header) - len(spec.report_metrics)
+    lines = [r"\begin{tabular}{" + "l" + "c" * (n_desc - 1) + "r" * len(spec.report_metrics) + "}", r"\toprule",
+             " & ".join(esc(h) for h in header) + r" \\", r"\midrule"]
+    for line in body:
+        cells = [esc(c) if not c.startswith("\\") else c for c in line]
+        cells = [r"\checkmark" if c == "x" else c for c in cells]
+        lines.append(" & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    return "\n".join(lines)
+
+
+def plot(spec: SweepSpec, study: optuna.Study, rows: list[Row], path: Path) -> Path:
+    """Metric per trial (bars, in the table's order) and, for a schedule sweep, warm-up epochs vs mAA@10."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    schedule = spec.report_layout == "schedule"
+    fig, axes = plt.subplots(1, 2 if schedule else 1, figsize=(12 if schedule else 8, 4), squeeze=False)
+    ax = axes[0, 0]
+    values = [r.trial.value if r.trial is not None and r.trial.value is not None else 0.0 for r in rows]
+    colours = ["tab:blue" if r.trial is not None else "lightgrey" for r in rows]
+    ax.bar(range(len(rows)), values, color=colours)
+    ax.set_xticks(range(len(rows)), [r.label for r in rows], rotation=35, ha="right", fontsize=8)
+    ax.set_ylabel(spec.metric)
+    ax.set_title(f"{study.study_name}: {spec.metric} per trial (grey: not finished)")
+    if schedule:
+        ax2 = axes[0, 1]
+        key = next((m.label for m in spec.report_metrics if "maa@10" in m.key), spec.report_metrics[-1].label)
+        pts = sorted((r.x, r.metrics[key]) for r in rows if r.x is not None and r.metrics[key] is not None)
+        if pts:
+            ax2.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label="warm-up in one run")
+        for r in rows:  # never / two-stage have no abscissa: horizontal reference lines
+            if r.x is None and r.metrics[key] is not None:
+                name = r.columns.get("L_epi from", r.label)
+                ax2.axhline(r.metrics[key], linestyle="--", color="tab:red" if name == "never" else "tab:green",
+                            label=name)
+        ax2.set_xlabel("epochs before L_epi is switched on")
+        ax2.set_ylabel(key)
+        ax2.set_title("epipolar warm-up")
+        ax2.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def status_text(spec: SweepSpec, study: optuna.Study) -> str:
+    trials = study.get_trials(deepcopy=False)
+    counts = trials_by_state(study)
+    lines = [f"study {study.study_name} ({spec.path}): " + ", ".join(f"{k.lower()} {v}" for k, v in
+                                                                      sorted(counts.items())) or "no trials"]
+    if spec.is_grid:
+        done = _latest_complete(study)
+        lines.append(f"grid: {len(done)}/{len(spec.cells)} cells complete")
+    else:
+        lines.append(f"budget: {sum(counts.values())}/{spec.trials} trials")
+    complete = [t for t in trials if t.state == TrialState.COMPLETE and t.value is not None]
+    if complete:
+        best = max(complete, key=lambda t: t.value if spec.direction == "maximize" else -t.value)
+        lines.append(f"best so far: trial {best.number} ({best.user_attrs.get('run_name', '')}) "
+                     f"{spec.metric} = {best.value:.4f}; weights {best.user_attrs.get('best_checkpoint')}")
+    used = sum(_duration(t) for t in trials)
+    lines.append(f"time used: {used / 60:.1f} min of trial time")
+    lines.append("")
+    lines.append(f"{'#':>4}  {'run':<24} {'state':<9} {'value':>8} {'min':>6}  note")
+    for t in trials:
+        value = f"{t.value:.4f}" if t.value is not None else "-"
+        note = t.user_attrs.get(ERROR) or t.user_attrs.get("skipped") or ""
+        if "duplicate_of" in t.user_attrs:
+            note = f"duplicate of trial {t.user_attrs['duplicate_of']}"
+        if "failed_trial" in t.system_attrs:
+            note = (note + f" retry of trial {t.system_attrs['failed_trial']}").strip()
+        name = t.user_attrs.get("run_name") or cell_of(t) or ""
+        lines.append(f"{t.number:>4}  {name:<24} {t.state.name:<9} {value:>8} {_duration(t) / 60:>6.1f}  {note}")
+    return "\n".join(lines)
+
+
+def write_report(spec: SweepSpec, study: optuna.Study, out_dir: Path, log_wandb: bool = True) -> dict[str, Path]:
+    """Write ``table.md``, ``table.tex`` and ``plot.png`` into ``out_dir``; log a W&B summary run."""
+    rows = table_rows(spec, study)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {"markdown": out_dir / "table.md", "latex": out_dir / "table.tex", "plot": out_dir / "plot.png"}
+    paths["markdown"].write_text(markdown_table(spec, rows) + "\n")
+    paths["latex"].write_text(latex_table(spec, rows) + "\n")
+    plot(spec, study, rows, paths["plot"])
+    if log_wandb:
+        _log_summary_run(spec, study, rows, out_dir, paths["plot"])
+    return paths
+
+
+def _log_summary_run(spec: SweepSpec, study: optuna.Study, rows: list[Row], out_dir: Path, plot_path: Path) -> None:
+    import wandb
+
+    from ..fit import wandb_mode
+
+    project = next((get_dotted(r.trial.user_attrs.get("config", {}), "wandb.project") for r in rows
+                    if r.trial is not None), None) or "hykey"
+    header = ["cell", *(rows[0].columns if rows else []), *(m.label for m in spec.report_metrics), "trial",
+              "wandb_run_id", "best_checkpoint"]
+    data = [[r.name, *r.columns.values(), *r.metrics.values(), r.trial.number if r.trial else None,
+             r.trial.user_attrs.get("wandb_run_id") if r.trial else None,
+             r.trial.user_attrs.get("best_checkpoint") if r.trial else None] for r in rows]
+    mode = wandb_mode()
+    run = wandb.init(project=project, group=study.study_name, job_type="report", name=f"{study.study_name}-report",
+                     dir=str(out_dir), mode="offline" if mode == "offline" else mode, reinit="finish_previous")
+    try:
+        run.log({"report/table": wandb.Table(columns=header, data=data), "report/plot": wandb.Image(str(plot_path))})
+    finally:
+        run.finish()

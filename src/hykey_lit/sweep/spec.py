@@ -1,0 +1,210 @@
+"""A sweep file (``ablations/*.yaml``, ``sweeps/*.yaml``) read into a typed, validated :class:`SweepSpec`.
+
+A sweep is data: a base config at a scale, overrides for every trial, and either a **grid** of named cells (the
+paper's ablations; each cell is one trial) or a **search** space (TPE + pruning). Keys of overrides are dotted
+config paths (``model.weights.epi``); see ``ablations/loss_terms.yaml`` for a commented example.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+SCALES = ("tiny", "demo", "paper")
+REPORT_LAYOUTS = ("terms", "schedule", "params")
+
+
+class SweepSpecError(ValueError):
+    """A sweep file that cannot be run; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One grid point: a name (its Optuna parameter value), overrides, and an optional second stage that
+    fine-tunes from the first stage's best checkpoint (``then``: the two-stage recipe)."""
+
+    name: str
+    overrides: dict[str, Any]
+    then: dict[str, Any] | None = None
+    label: str | None = None
+
+
+@dataclass(frozen=True)
+class Param:
+    """One dimension of a search space: ``float`` (optionally ``log``), ``int`` or ``categorical``."""
+
+    key: str
+    kind: str
+    low: float | None = None
+    high: float | None = None
+    log: bool = False
+    choices: tuple[Any, ...] = ()
+
+
+@dataclass(frozen=True)
+class ReportMetric:
+    label: str
+    key: str
+    scale: float = 1.0
+
+
+DEFAULT_REPORT_METRICS = (ReportMetric("Rep AUC", "test/planar/rep_auc"), ReportMetric("MS AUC", "test/planar/ms_auc"),
+                          ReportMetric("mAA@10", "test/pose/maa@10", 100.0))
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    path: Path
+    name: str
+    kind: str
+    base: str  # the default scale (tiny, demo, paper) or a config file; ``--scale`` picks a packaged one instead
+    metric: str
+    direction: str
+    storage: str
+    runs_dir: str
+    trials: int
+    fixed: dict[str, Any] = field(default_factory=dict)
+    scales: dict[str, dict[str, Any]] = field(default_factory=dict)
+    cells: tuple[Cell, ...] = ()
+    params: tuple[Param, ...] = ()
+    sampler_seed: int = 0
+    pruner: dict[str, Any] | None = None
+    heartbeat_interval: int = 30
+    grace_period: int = 90
+    max_retry: int = 2
+    report_layout: str = "terms"
+    report_metrics: tuple[ReportMetric, ...] = DEFAULT_REPORT_METRICS
+
+    @property
+    def is_grid(self) -> bool:
+        return bool(self.cells)
+
+    def cell(self, name: str) -> Cell:
+        for c in self.cells:
+            if c.name == name:
+                return c
+        raise KeyError(f"{self.path}: no grid cell named {name!r}")
+
+
+def _fail(path: Path, message: str) -> SweepSpecError:
+    return SweepSpecError(f"{path}: {message}")
+
+
+def _overrides(path: Path, where: str, value: Any) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise _fail(path, f"{where} must be a mapping of dotted config keys to values, not {type(value).__name__}")
+    return dict(value)
+
+
+def _slug_ok(name: str) -> bool:
+    return re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.+-]*", name) is not None
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read and check a sweep file; every problem is a :class:`SweepSpecError` naming the file and key."""
+    path = Path(path)
+    if not path.is_file():
+        raise SweepSpecError(f"{path}: no such sweep file")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise _fail(path, f"not valid YAML: {err}") from err
+    if not isinstance(raw, dict):
+        raise _fail(path, "a sweep file is a mapping (name, base, metric, grid or search, ...)")
+    known = {"name", "kind", "base", "metric", "direction", "storage", "runs_dir", "budget", "fixed",
+             "scales", "grid", "search", "sampler_seed", "pruner", "heartbeat", "max_retry", "report"}
+    unknown = set(raw) - known
+    if unknown:
+        raise _fail(path, f"unknown keys {sorted(unknown)}; known: {sorted(known)}")
+    for key in ("name", "base", "metric"):
+        if not raw.get(key):
+            raise _fail(path, f"'{key}' is required")
+    name = str(raw["name"])
+    if not _slug_ok(name):
+        raise _fail(path, f"name {name!r}: use letters, digits, '_', '-', '.', '+' (it names folders and W&B groups)")
+    base = str(raw["base"])
+    if base not in SCALES and not (path.parent / base).is_file() and not Path(base).is_file():
+        raise _fail(path, f"base {base!r}: one of {SCALES} (a packaged config) or a config file")
+    direction = str(raw.get("direction", "maximize"))
+    if direction not in ("maximize", "minimize"):
+        raise _fail(path, f"direction {direction!r}: 'maximize' or 'minimize'")
+    metric = str(raw["metric"])
+    if metric != "val/score" and not metric.startswith("test/"):
+        raise _fail(path, f"metric {metric!r}: 'val/score' (best validation score) or a test metric 'test/...'")
+    scales = _overrides(path, "scales", raw.get("scales"))
+    for s, v in scales.items():
+        if s not in SCALES:
+            raise _fail(path, f"scales.{s}: not one of {SCALES}")
+        scales[s] = _overrides(path, f"scales.{s}", v)
+
+    cells: list[Cell] = []
+    grid, search = raw.get("grid"), raw.get("search")
+    if (grid is None) == (search is None):
+        raise _fail(path, "give exactly one of 'grid' (named cells) or 'search' (a parameter space)")
+    if grid is not None:
+        if not isinstance(grid, list) or not grid:
+            raise _fail(path, "grid must be a non-empty list of cells {name, set, then}")
+        for i, item in enumerate(grid):
+            if not isinstance(item, dict) or "name" not in item:
+                raise _fail(path, f"grid[{i}] needs a 'name'")
+            cname = str(item["name"])
+            if not _slug_ok(cname):
+                raise _fail(path, f"grid[{i}].name {cname!r}: use letters, digits, '_', '-', '.', '+'")
+            extra = set(item) - {"name", "set", "then", "label"}
+            if extra:
+                raise _fail(path, f"grid[{i}] ({cname}): unknown keys {sorted(extra)}; use name, set, then, label")
+            then = item.get("then")
+            cells.append(Cell(cname, _overrides(path, f"grid[{i}].set", item.get("set")),
+                              None if then is None else _overrides(path, f"grid[{i}].then", then),
+                              item.get("label")))
+        names = [c.name for c in cells]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise _fail(path, f"grid cell names must be unique; repeated: {dupes}")
+
+    params: list[Param] = []
+    if search is not None:
+        if not isinstance(search, dict) or not search:
+            raise _fail(path, "search must map dotted config keys to {type: float|int|categorical, ...}")
+        for key, p in search.items():
+            if not isinstance(p, dict) or p.get("type") not in ("float", "int", "categorical"):
+                raise _fail(path, f"search.{key}: needs type float, int or categorical")
+            if p["type"] == "categorical":
+                if not p.get("choices"):
+                    raise _fail(path, f"search.{key}: categorical needs 'choices'")
+                params.append(Param(key, "categorical", choices=tuple(p["choices"])))
+            else:
+                if "low" not in p or "high" not in p or not float(p["low"]) < float(p["high"]):
+                    raise _fail(path, f"search.{key}: needs low < high")
+                params.append(Param(key, p["type"], float(p["low"]), float(p["high"]), bool(p.get("log", False))))
+
+    budget = raw.get("budget") or {}
+    trials = int(budget.get("trials", len(cells) if cells else 20))
+    if trials < 1:
+        raise _fail(path, "budget.trials must be >= 1")
+    heartbeat = raw.get("heartbeat") or {}
+    report = raw.get("report") or {}
+    layout = str(report.get("layout", "terms" if cells else "params"))
+    if layout not in REPORT_LAYOUTS:
+        raise _fail(path, f"report.layout {layout!r}: one of {REPORT_LAYOUTS}")
+    metrics = tuple(ReportMetric(str(m["label"]), str(m["key"]), float(m.get("scale", 1.0)))
+                    for m in report.get("metrics", [])) or DEFAULT_REPORT_METRICS
+    pruner = raw.get("pruner")
+    if pruner is not None and (not isinstance(pruner, dict) or pruner.get("type") not in ("median", "none")):
+        raise _fail(path, "pruner: {type: median, n_startup_trials: N, n_warmup_steps: N} or {type: none}")
+    return SweepSpec(
+        path=path, name=name, kind=str(raw.get("kind", "grid" if cells else "search")), base=base,
+        metric=metric, direction=direction,
+        storage=str(raw.get("storage", f"sqlite:///runs/sweeps/{name}.db")),
+        runs_dir=str(raw.get("runs_dir", "runs/sweeps")), trials=trials,
+        fixed=_overrides(path, "fixed", raw.get("fixed")), scales=scales, cells=tuple(cells), params=tuple(params),
+        sampler_seed=int(raw.get("sampler_seed", 0)), pruner=pruner,
+        heartbeat_interval=int(heartbeat.get("interval", 30)), grace_period=int(heartbeat.get("grace", 90)),
+        max_retry=int(raw.get("max_retry", 2)), report_layout=layout, report_metrics=metrics,
+    )

@@ -1,0 +1,106 @@
+"""Optuna storage and study for a sweep: one study per (sweep file, scale), created before any worker starts.
+
+Storage is an :class:`optuna.storages.RDBStorage` (SQLite by default, PostgreSQL for many machines) with
+heartbeats: a trial whose worker died (killed, preempted, machine lost) goes stale after ``grace`` seconds, is
+marked failed and re-queued with the same parameters by ``RetryHeartbeatStaleTrialCallback``; its retry resumes
+from the run folder's ``last.ckpt``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import optuna
+from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+from optuna.trial import TrialState
+
+from .spec import SCALES, SweepSpec
+
+# heartbeats and their retry callback are marked experimental in Optuna; they are what multi-machine sweeps need
+warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+# a trial set these user attributes when it stopped without finishing: it is run again on the next `sweep run`
+INTERRUPTED = "interrupted"
+ERROR = "error"
+
+
+def study_name(spec: SweepSpec, scale: str | None) -> str:
+    """``loss_terms-demo``: results of different scales never mix in one study."""
+    label = scale or spec.base
+    return f"{spec.name}-{label if label in SCALES else 'custom'}"
+
+
+def make_storage(spec: SweepSpec, url: str | None = None) -> RDBStorage:
+    url = url or spec.storage
+    engine_kwargs: dict[str, Any] = {}
+    if url.startswith("sqlite:///"):
+        path = Path(url[len("sqlite:///"):])
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # several local workers write to one file: wait for the lock instead of failing at once
+        engine_kwargs["connect_args"] = {"timeout": 120}
+    else:
+        engine_kwargs["pool_pre_ping"] = True  # a database server may drop idle connections during long trials
+    return RDBStorage(url, engine_kwargs=engine_kwargs, heartbeat_interval=spec.heartbeat_interval,
+                      grace_period=spec.grace_period,
+                      heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=spec.max_retry))
+
+
+def _pruner(spec: SweepSpec) -> optuna.pruners.BasePruner:
+    if not spec.pruner or spec.pruner.get("type") == "none":
+        return optuna.pruners.NopPruner()
+    return optuna.pruners.MedianPruner(n_startup_trials=int(spec.pruner.get("n_startup_trials", 3)),
+                                       n_warmup_steps=int(spec.pruner.get("n_warmup_steps", 1)))
+
+
+def open_study(spec: SweepSpec, scale: str | None = None, storage: str | None = None) -> optuna.Study:
+    """Create (or load) the study. Grid sweeps use their cells as a categorical ``cell`` parameter."""
+    name = study_name(spec, scale)
+    study = optuna.create_study(study_name=name, storage=make_storage(spec, storage), direction=spec.direction,
+                                sampler=optuna.samplers.TPESampler(seed=spec.sampler_seed), pruner=_pruner(spec),
+                                load_if_exists=True)
+    if "sweep_file" not in study.user_attrs:
+        study.set_user_attr("sweep_file", str(spec.path))
+        study.set_user_attr("kind", spec.kind)
+        study.set_user_attr("scale", scale or spec.base)
+        study.set_user_attr("cells", [c.name for c in spec.cells])
+    return study
+
+
+def cell_of(trial: optuna.trial.FrozenTrial) -> str | None:
+    params = trial.system_attrs.get("fixed_params") or trial.params
+    return params.get("cell")
+
+
+def enqueue_grid(study: optuna.Study, spec: SweepSpec, retry_failed: bool = False) -> list[str]:
+    """Queue every cell once. ``skip_if_exists`` keeps a cell that is already queued, running or finished from
+    being queued again; a cell whose last trial was interrupted (Ctrl-C) -- or failed, with ``retry_failed`` --
+    is queued again. Returns the names queued now."""
+    queued = []
+    trials = study.get_trials(deepcopy=False)
+    by_cell: dict[str, list[optuna.trial.FrozenTrial]] = {}
+    for t in trials:
+        cell = cell_of(t)
+        if cell is not None:
+            by_cell.setdefault(cell, []).append(t)
+    for cell in spec.cells:
+        history = by_cell.get(cell.name, [])
+        if not history:
+            study.enqueue_trial({"cell": cell.name}, skip_if_exists=True)
+            queued.append(cell.name)
+            continue
+        if any(t.state != TrialState.FAIL for t in history):
+            continue  # waiting, running, complete or pruned: nothing to do
+        last = max(history, key=lambda t: t.number)
+        if last.user_attrs.get(INTERRUPTED) or retry_failed:
+            study.enqueue_trial({"cell": cell.name}, user_attrs={"requeued_after": last.number})
+            queued.append(cell.name)
+    return queued
+
+
+def trials_by_state(study: optuna.Study) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for t in study.get_trials(deepcopy=False):
+        counts[t.state.name] = counts.get(t.state.name, 0) + 1
+    return counts

@@ -1,0 +1,74 @@
+"""A trial's complete fit config as a dict: the base config of a scale, then the sweep's ``fixed`` overrides, its
+per-scale overrides, the cell's (or sampled) overrides and the command line's ``--set``, in that order."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..fit import packaged_config
+from .spec import SCALES, SweepSpec
+
+
+def set_dotted(config: dict[str, Any], key: str, value: Any) -> None:
+    """``set_dotted(cfg, "model.weights.epi", 0)``; a mapping value is merged into an existing mapping."""
+    node = config
+    parts = key.split(".")
+    for part in parts[:-1]:
+        child = node.get(part)
+        if not isinstance(child, dict):
+            child = {}
+            node[part] = child
+        node = child
+    last = parts[-1]
+    if isinstance(value, dict) and isinstance(node.get(last), dict):
+        merged = copy.deepcopy(node[last])
+        for k, v in value.items():
+            set_dotted(merged, str(k), v)
+        node[last] = merged
+    else:
+        node[last] = copy.deepcopy(value)
+
+
+def get_dotted(config: dict[str, Any], key: str, default: Any = None) -> Any:
+    node: Any = config
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return default
+        node = node[part]
+    return node
+
+
+def base_config(spec: SweepSpec, scale: str | None) -> tuple[dict[str, Any], str]:
+    """The base config and the scale it stands for (``--scale`` wins over the file's ``base``)."""
+    name = scale or spec.base
+    if name in SCALES:
+        path = Path(packaged_config(name))
+    else:
+        path = spec.path.parent / name if (spec.path.parent / name).is_file() else Path(name)
+    config = yaml.safe_load(path.read_text()) or {}
+    return config, (name if name in SCALES else "custom")
+
+
+def parse_sets(items: list[str]) -> dict[str, Any]:
+    """``--set trainer.max_epochs=2 --set model.weights={pk: 0}``: values are YAML."""
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE (a dotted config key, a YAML value)")
+        key, value = item.split("=", 1)
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
+def trial_config(spec: SweepSpec, scale: str | None, overrides: dict[str, Any],
+                 sets: dict[str, Any] | None = None) -> dict[str, Any]:
+    config, scale_name = base_config(spec, scale)
+    layers = [spec.fixed, spec.scales.get(scale_name, {}), overrides, sets or {}]
+    for layer in layers:
+        for key, value in layer.items():
+            set_dotted(config, key, value)
+    return config

@@ -1,0 +1,301 @@
+"""Sweeps: sweep files, grid queueing, resume after a kill, concurrent workers, failures, the Table 1 report."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pytest
+import yaml
+from optuna.distributions import CategoricalDistribution
+from optuna.trial import TrialState
+
+from hykey_lit.sweep import SweepSpecError, enqueue_grid, load_spec, open_study
+from hykey_lit.sweep.__main__ import main as sweep_main
+from hykey_lit.sweep.report import latex_table, markdown_table, table_rows, write_report
+from hykey_lit.sweep.study import cell_of
+from hykey_lit.sweep.trial_config import parse_sets, set_dotted, trial_config
+
+REPO = Path(__file__).resolve().parents[1]
+GRID_2X2 = [{"name": "noRP-noEPI", "set": {"model.weights": {"rp": 0.0, "epi": 0.0}}},
+            {"name": "RP-noEPI", "set": {"model.weights": {"rp": 1.0, "epi": 0.0}}},
+            {"name": "noRP-EPI", "set": {"model.weights": {"rp": 0.0, "epi": 0.25}}},
+            {"name": "RP-EPI", "set": {"model.weights": {"rp": 1.0, "epi": 0.25}}}]
+
+
+def write_sweep(tmp_path: Path, tiny_data: dict, grid: list[dict] | None = None, storage: str | None = None,
+                name: str = "grid", epochs: int = 1, grace: int = 3, **extra: object) -> Path:
+    spec = {
+        "name": name, "kind": "ablation", "base": "tiny", "metric": "val/score",
+        "storage": storage or f"sqlite:///{tmp_path / 'study.db'}", "runs_dir": str(tmp_path / "runs"),
+        "heartbeat": {"interval": 1, "grace": grace},
+        "fixed": {"data.robotic_root": str(tiny_data["robotic"]), "data.invivo_root": str(tiny_data["invivo"]),
+                  "trainer.max_epochs": epochs},
+        **({"grid": grid if grid is not None else GRID_2X2} if "search" not in extra else {}),
+        **extra,
+    }
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def complete_by_cell(study: optuna.Study) -> dict[str, list[int]]:
+    out: dict[str, list[int]] = {}
+    for t in study.get_trials(states=(TrialState.COMPLETE,)):
+        out.setdefault(cell_of(t), []).append(t.number)
+    return out
+
+
+def sweep_process(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "hykey_lit.sweep", *args], cwd=REPO,
+                            env={**os.environ, "WANDB_MODE": "offline"}, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+# -- sweep files and configs --------------------------------------------------------------------------------
+def test_shipped_loss_ablation_is_the_papers_table_1() -> None:
+    spec = load_spec(REPO / "ablations" / "loss_terms.yaml")
+    assert len(spec.cells) == 10 and spec.trials == 10
+    # SPEC Part A Table 1, row by row: which of pk, rp, rel, desc, epi are on
+    table = ["..xx.", "x.xx.", ".xxx.", "..xxx", "xx.x.", "xxxx.", "x.xxx", ".xxxx", "xxxx.", "xxxxx"]
+    for cell, row in zip(spec.cells, table):
+        config = trial_config(spec, "demo", cell.overrides)
+        weights, warmup = config["model"]["weights"], config["model"].get("epi_warmup_epochs", 5)
+        on = "".join("x" if weights[t] > 0 and (t != "epi" or warmup is not None) else "."
+                     for t in ("pk", "rp", "rel", "desc", "epi"))
+        assert on == row, cell.name
+    assert trial_config(spec, "demo", {})["trainer"]["max_epochs"] == 6  # the file's demo scale
+    assert trial_config(spec, "paper", {})["trainer"]["max_epochs"] == 20
+
+
+def test_shipped_schedule_and_search_files_load() -> None:
+    schedule = load_spec(REPO / "ablations" / "epi_warmup.yaml")
+    warmups = [c.overrides.get("model.epi_warmup_epochs", "x") for c in schedule.cells]
+    assert warmups == [0, 1, 2, 5, 10, None, None]
+    assert schedule.cells[-1].then == {"model.epi_warmup_epochs": 0, "model.weights.epi": 0.1}
+    search = load_spec(REPO / "sweeps" / "loss_weights.yaml")
+    assert not search.is_grid and search.pruner["type"] == "median"
+    assert {p.key for p in search.params} >= {"model.lr", "model.weights.epi"}
+
+
+def test_bad_sweep_files_name_the_file_and_the_key(tmp_path: Path) -> None:
+    cases = {
+        "a: [": "not valid YAML",
+        "name: x\nbase: tiny\nmetric: val/score\n": "exactly one of 'grid'",
+        "name: x\nbase: tiny\nmetric: val/score\ngrid: [{name: a}, {name: a}]\n": "repeated: ['a']",
+        "name: x\nbase: huge\nmetric: val/score\ngrid: [{name: a}]\n": "base 'huge'",
+        "name: x\nbase: tiny\nmetric: loss\ngrid: [{name: a}]\n": "metric 'loss'",
+        "name: x\nbase: tiny\nmetric: val/score\ngrid: [{name: a}]\ntypo: 1\n": "unknown keys ['typo']",
+        "name: x\nbase: tiny\nmetric: val/score\nsearch: {model.lr: {type: float, low: 1, high: 0}}\n": "low < high",
+    }
+    for i, (text, message) in enumerate(cases.items()):
+        path = tmp_path / f"bad{i}.yaml"
+        path.write_text(text)
+        with pytest.raises(SweepSpecError, match=re.escape(message)) as info:
+            load_spec(path)
+        assert str(path) in str(info.value)
+
+
+def test_overrides_merge_in_order(tmp_path: Path, tiny_data: dict) -> None:
+    config: dict = {"model": {"weights": {"pk": 0.5, "rp": 1.0}}}
+    set_dotted(config, "model.weights", {"rp": 0.0})
+    set_dotted(config, "model.network.init_args.dim", 4)
+    assert config["model"]["weights"] == {"pk": 0.5, "rp": 0.0} and config["model"]["network"]["init_args"]["dim"] == 4
+    spec = load_spec(write_sweep(tmp_path, tiny_data))
+    config = trial_config(spec, None, {"trainer.max_epochs": 3}, parse_sets(["trainer.max_epochs=4", "model.lr=0.01"]))
+    assert config["trainer"]["max_epochs"] == 4 and config["model"]["lr"] == 0.01  # --set wins
+    assert config["model"]["network"]["init_args"]["dim"] == 8  # from the tiny base config
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        parse_sets(["trainer.max_epochs"])
+
+
+def test_enqueue_is_idempotent(tmp_path: Path, tiny_data: dict) -> None:
+    spec = load_spec(write_sweep(tmp_path, tiny_data))
+    study = open_study(spec)
+    assert len(enqueue_grid(study, spec)) == 4
+    assert enqueue_grid(study, spec) == [] and len(study.trials) == 4
+    assert open_study(spec).study_name == "grid-tiny"
+
+
+# -- running ----------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_grid_completes_with_one_offline_wandb_run_per_trial(tmp_path: Path, tiny_data: dict) -> None:
+    path = write_sweep(tmp_path, tiny_data)
+    assert sweep_main(["run", str(path)]) == 0
+    spec = load_spec(path)
+    study = open_study(spec)
+    done = complete_by_cell(study)
+    assert sorted(done) == sorted(c["name"] for c in GRID_2X2) and all(len(v) == 1 for v in done.values())
+    runs = sorted((tmp_path / "runs" / "grid-tiny").glob("*/wandb/offline-run-*"))
+    assert len(runs) == 4
+    for t in study.get_trials(states=(TrialState.COMPLETE,)):
+        attrs = t.user_attrs
+        assert Path(attrs["best_checkpoint"]).is_file() and attrs["wandb_run_id"]
+        assert attrs["config"]["wandb"]["group"] == "grid-tiny" and attrs["config"]["wandb"]["job_type"] == "ablation"
+        assert attrs["config"]["model"]["weights"]["rp"] == (1.0 if t.params["cell"].startswith("RP") else 0.0)
+        assert t.value == pytest.approx(attrs["best_val_score"])
+        record = next(Path(attrs["wandb_run_path"]).glob("run-*.wandb")).read_bytes()
+        # the offline run records its group, job type and name (trial number in the name)
+        assert b"grid-tiny" in record and b"ablation" in record and f"t{t.number:03d}".encode() in record
+    # the rerun finds nothing to do and repeats nothing
+    assert sweep_main(["run", str(path)]) == 0
+    assert len(open_study(spec).trials) == 4
+
+
+@pytest.mark.slow
+def test_a_trial_that_raises_is_failed_and_the_sweep_goes_on(tmp_path: Path, tiny_data: dict) -> None:
+    grid = [GRID_2X2[0], {"name": "broken", "set": {"model.weights": {"nonsense": 1.0}}}, GRID_2X2[1]]
+    path = write_sweep(tmp_path, tiny_data, grid=grid)
+    assert sweep_main(["run", str(path)]) == 0
+    study = open_study(load_spec(path))
+    states = {cell_of(t): t for t in study.trials}
+    assert states["broken"].state == TrialState.FAIL
+    assert "unknown loss terms ['nonsense']" in states["broken"].user_attrs["error"]
+    assert states["noRP-noEPI"].state == states["RP-noEPI"].state == TrialState.COMPLETE
+    # not retried on a plain rerun; --retry-failed queues it again (it fails again, with its message)
+    assert sweep_main(["run", str(path)]) == 0 and len(open_study(load_spec(path)).trials) == 3
+    assert sweep_main(["run", str(path), "--retry-failed"]) == 0
+    assert [cell_of(t) for t in open_study(load_spec(path)).trials].count("broken") == 2
+
+
+def _wait_for(predicate, timeout: float = 240.0, what: str = "") -> None:  # noqa: ANN001
+    start = time.monotonic()
+    while not predicate():
+        if time.monotonic() - start > timeout:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.5)
+
+
+@pytest.mark.slow
+def test_killed_worker_resumes_without_repeating_finished_cells(tmp_path: Path, tiny_data: dict) -> None:
+    path = write_sweep(tmp_path, tiny_data, grid=GRID_2X2[:3], epochs=6)
+    spec = load_spec(path)
+    proc = sweep_process("run", str(path))
+    study = open_study(spec)
+    runs = tmp_path / "runs" / "grid-tiny"
+
+    def second_cell_has_a_checkpoint() -> bool:
+        running = study.get_trials(states=(TrialState.RUNNING,))
+        return bool(complete_by_cell(study)) and any(
+            (runs / cell_of(t) / "checkpoints" / "last.ckpt").exists() for t in running)
+
+    _wait_for(second_cell_has_a_checkpoint, what="one finished cell and a checkpoint of the next")
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    first = complete_by_cell(study)
+    killed = study.get_trials(states=(TrialState.RUNNING,))
+    assert len(first) == 1 and len(killed) == 1
+    assert sweep_main(["run", str(path)]) == 0  # waits for the killed trial to go stale, then retries it
+    done = complete_by_cell(open_study(spec))
+    assert sorted(done) == sorted(c["name"] for c in GRID_2X2[:3])
+    assert all(len(v) == 1 for v in done.values())
+    (name, numbers), = first.items()
+    assert done[name] == numbers  # the finished cell was not run again
+    trials = {t.number: t for t in open_study(spec).trials}
+    assert trials[killed[0].number].state == TrialState.FAIL  # marked failed once its heartbeat went stale
+    retry = next(t for t in trials.values() if t.system_attrs.get("failed_trial") == killed[0].number)
+    assert retry.state == TrialState.COMPLETE and "resumed_from" in retry.user_attrs  # from its last.ckpt
+
+
+@pytest.mark.slow
+def test_two_workers_share_one_sqlite_study_without_duplicates(tmp_path: Path, tiny_data: dict) -> None:
+    path = write_sweep(tmp_path, tiny_data, epochs=2)
+    assert sweep_main(["run", str(path), "--workers", "2"]) == 0
+    study = open_study(load_spec(path))
+    done = complete_by_cell(study)
+    assert sorted(done) == sorted(c["name"] for c in GRID_2X2)
+    assert all(len(v) == 1 for v in done.values())
+    workers = {t.user_attrs["worker"] for t in study.get_trials(states=(TrialState.COMPLETE,))}
+    assert len(workers) == 2
+
+
+@pytest.mark.slow
+def test_search_respects_its_budget_and_prunes(tmp_path: Path, tiny_data: dict) -> None:
+    search = {"model.lr": {"type": "float", "low": 1e-4, "high": 1e-2, "log": True},
+              "model.weights.pk": {"type": "float", "low": 0.1, "high": 1.0}}
+    path = write_sweep(tmp_path, tiny_data, name="search", epochs=2, search=search, budget={"trials": 3},
+                       pruner={"type": "median", "n_startup_trials": 1, "n_warmup_steps": 0})
+    assert sweep_main(["run", str(path), "--max-trials", "2"]) == 0
+    assert len(open_study(load_spec(path)).trials) == 2  # --max-trials stops this invocation
+    assert sweep_main(["run", str(path)]) == 0
+    study = open_study(load_spec(path))
+    assert len(study.trials) == 3
+    assert all(t.state in (TrialState.COMPLETE, TrialState.PRUNED) for t in study.trials)
+    assert all(t.intermediate_values for t in study.trials)  # val/score reported every epoch
+    assert {"model.lr", "model.weights.pk"} <= set(study.trials[0].params)
+    lrs = {t.user_attrs["config"]["model"]["lr"] for t in study.trials if "config" in t.user_attrs}
+    assert lrs == {t.params["model.lr"] for t in study.trials if "config" in t.user_attrs}
+
+
+# -- report -------------------------------------------------------------------------------------------------
+def _fake_study(spec, metrics: dict[str, tuple[float, float, float]]) -> optuna.Study:  # noqa: ANN001
+    study = open_study(spec)
+    names = [c.name for c in spec.cells]
+    for name, (rep, ms, maa) in metrics.items():
+        cell = spec.cell(name)
+        config = trial_config(spec, "demo", {**cell.overrides, **(cell.then or {})})
+        study.add_trial(optuna.trial.create_trial(
+            params={"cell": name}, distributions={"cell": CategoricalDistribution(names)}, value=rep / 100,
+            user_attrs={"config": config, "test": {"test/planar/rep_auc": rep, "test/planar/ms_auc": ms,
+                                                   "test/pose/maa@10": maa}}))
+    return study
+
+
+def test_report_has_the_layout_of_table_1(tmp_path: Path) -> None:
+    text = (REPO / "ablations" / "loss_terms.yaml").read_text().replace(
+        "sqlite:///runs/sweeps/loss_terms.db", f"sqlite:///{tmp_path / 'r.db'}")
+    (tmp_path / "loss_terms.yaml").write_text(text)
+    spec = load_spec(tmp_path / "loss_terms.yaml")
+    # the paper's numbers for three rows (SPEC Part A); the remaining rows have not run
+    study = _fake_study(spec, {"rel+desc": (64.42, 61.87, 0.2834), "pk+rp+rel+desc": (72.47, 69.25, 0.5150),
+                               "HyKey": (75.83, 72.05, 0.6718)})
+    rows = table_rows(spec, study)
+    assert [r.name for r in rows] == [c.name for c in spec.cells]  # the file's order, every cell
+    md = markdown_table(spec, rows).splitlines()
+    assert md[0] == "|  | pk | rp | rel | desc | epi | Rep AUC | MS AUC | mAA@10 |"
+    assert md[2] == "| rel+desc |  |  | x | x |  | 64.42 | 61.87 | 28.34 |"
+    assert md[7] == "| pk+rp+rel+desc | x | x | x | x |  | <u>72.47</u> | <u>69.25</u> | <u>51.50</u> |"
+    assert md[11] == "| HyKey | x | x | x | x | x | **75.83** | **72.05** | **67.18** |"
+    assert md[3].endswith("| - | - | - |")  # a cell without a finished trial
+    tex = latex_table(spec, rows)
+    assert r"\textbf{75.83}" in tex and r"\underline{72.47}" in tex and tex.count(r"\\") == 11
+    assert "HyKey-noPE & \\checkmark & \\checkmark & \\checkmark & \\checkmark &  & - & - & -" in tex
+    paths = write_report(spec, study, tmp_path / "report", log_wandb=False)
+    assert paths["plot"].stat().st_size > 10_000 and paths["markdown"].read_text().startswith("|  | pk")
+
+
+def test_schedule_report_plots_warmup_against_maa(tmp_path: Path) -> None:
+    text = (REPO / "ablations" / "epi_warmup.yaml").read_text().replace(
+        "sqlite:///runs/sweeps/epi_warmup.db", f"sqlite:///{tmp_path / 's.db'}")
+    (tmp_path / "epi_warmup.yaml").write_text(text)
+    spec = load_spec(tmp_path / "epi_warmup.yaml")
+    study = _fake_study(spec, {"warmup-0": (70, 60, 0.5), "warmup-5": (72, 62, 0.6), "never": (74, 63, 0.4),
+                               "two-stage": (73, 62, 0.65)})
+    rows = table_rows(spec, study)
+    assert [r.columns["L_epi from"] for r in rows] == ["epoch 0", "epoch 1", "epoch 2", "epoch 5", "epoch 10",
+                                                       "never", "two-stage"]
+    assert [r.x for r in rows][:5] == [0.0, 1.0, 2.0, 5.0, 10.0]
+    paths = write_report(spec, study, tmp_path / "report", log_wandb=True)
+    assert paths["plot"].stat().st_size > 10_000
+    assert list((tmp_path / "report" / "wandb").glob("offline-run-*"))  # the W&B summary run
+
+
+@pytest.mark.slow
+def test_a_trial_may_itself_use_ddp(tmp_path: Path, tiny_data: dict) -> None:
+    """Two CPU processes (gloo) per trial, two trials in a row: each trial's process group ends with it."""
+    path = write_sweep(tmp_path, tiny_data, grid=GRID_2X2[:2])
+    sets = ["trainer.devices=2", "trainer.strategy=ddp", "trainer.accelerator=cpu"]
+    assert sweep_main(["run", str(path), *(a for s in sets for a in ("--set", s))]) == 0
+    study = open_study(load_spec(path))
+    done = complete_by_cell(study)
+    assert sorted(done) == sorted(c["name"] for c in GRID_2X2[:2])
+    runs = tmp_path / "runs" / "grid-tiny"
+    for cell in done:
+        assert (runs / cell / "trial_config.json").is_file()  # ran in its own DDP process group
+        assert len(list((runs / cell / "wandb").glob("offline-run-*"))) == 1  # rank 0 logs, once
