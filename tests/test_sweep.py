@@ -174,7 +174,7 @@ def _wait_for(predicate, timeout: float = 240.0, what: str = "") -> None:  # noq
 
 @pytest.mark.slow
 def test_killed_worker_resumes_without_repeating_finished_cells(tmp_path: Path, tiny_data: dict) -> None:
-    path = write_sweep(tmp_path, tiny_data, grid=GRID_2X2[:3], epochs=6)
+    path = write_sweep(tmp_path, tiny_data, grid=GRID_2X2[:3], epochs=5)
     spec = load_spec(path)
     proc = sweep_process("run", str(path))
     study = open_study(spec)

@@ -107,6 +107,10 @@ def main(argv: list[str] | None = None) -> int:
     from .report import status_text, write_report
     from .worker import work
 
+    if args.command in ("status", "report"):
+        import optuna
+
+        optuna.logging.set_verbosity(optuna.logging.WARNING)  # no "Using an existing study" line
     if args.command == "status":
         print(status_text(spec, open_study(spec, args.scale, args.storage)))
         return 0
