@@ -99,6 +99,9 @@ def test_resume_from_last_checkpoint_continues_the_step_count(tiny_data: dict, t
     fit_main(_fit_args(tiny_data, tmp_path, "--test", "false", "--trainer.max_epochs", "2", "--ckpt_path", "last"))
     second = torch.load(last, weights_only=False)
     assert second["global_step"] == 2 * steps and second["epoch"] == 1
+    # the first attempt's CSV log is kept beside the resumed one
+    with open(tmp_path / "tiny" / "csv" / "metrics.part1.csv") as f:
+        assert "val/score" in next(csv.reader(f))
 
 
 @pytest.mark.slow

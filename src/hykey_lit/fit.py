@@ -92,6 +92,11 @@ class HyKeyCLI(LightningCLI):
         run_dir = self.run_dir
         run_dir.mkdir(parents=True, exist_ok=True)
         cfg = self.config
+        csv_file = run_dir / "csv" / "metrics.csv"
+        if cfg["ckpt_path"] and csv_file.exists():
+            # Lightning's CSV writer starts metrics.csv afresh: keep the interrupted part beside it
+            parts = len(list(csv_file.parent.glob("metrics.part*.csv")))
+            csv_file.rename(csv_file.with_name(f"metrics.part{parts + 1}.csv"))
         loggers: list[Any] = [CSVLogger(str(run_dir), name="csv", version="")]
         if cfg["wandb"]["enabled"]:
             mode = wandb_mode()
