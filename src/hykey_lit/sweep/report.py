@@ -191,8 +191,8 @@ def plot(spec: SweepSpec, study: optuna.Study, rows: list[Row], path: Path) -> P
 def status_text(spec: SweepSpec, study: optuna.Study) -> str:
     trials = study.get_trials(deepcopy=False)
     counts = trials_by_state(study)
-    lines = [f"study {study.study_name} ({spec.path}): " + ", ".join(f"{k.lower()} {v}" for k, v in
-                                                                      sorted(counts.items())) or "no trials"]
+    states = ", ".join(f"{k.lower()} {v}" for k, v in sorted(counts.items())) or "no trials"
+    lines = [f"study {study.study_name} ({spec.path}): {states}"]
     if spec.is_grid:
         done = _latest_complete(study)
         lines.append(f"grid: {len(done)}/{len(spec.cells)} cells complete")

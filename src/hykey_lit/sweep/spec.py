@@ -90,6 +90,12 @@ class SweepSpec:
         raise KeyError(f"{self.path}: no grid cell named {name!r}")
 
 
+def scale_label(spec: SweepSpec, scale: str | None) -> str:
+    """The scale a run stands for: ``--scale``, else the file's ``base``; ``custom`` for a base config file."""
+    name = scale or spec.base
+    return name if name in SCALES else "custom"
+
+
 def _fail(path: Path, message: str) -> SweepSpecError:
     return SweepSpecError(f"{path}: {message}")
 

@@ -16,7 +16,7 @@ import optuna
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
-from .spec import SCALES, SweepSpec
+from .spec import SweepSpec, scale_label
 
 # heartbeats and their retry callback are marked experimental in Optuna; they are what multi-machine sweeps need
 warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
@@ -28,8 +28,7 @@ ERROR = "error"
 
 def study_name(spec: SweepSpec, scale: str | None) -> str:
     """``loss_terms-demo``: results of different scales never mix in one study."""
-    label = scale or spec.base
-    return f"{spec.name}-{label if label in SCALES else 'custom'}"
+    return f"{spec.name}-{scale_label(spec, scale)}"
 
 
 def make_storage(spec: SweepSpec, url: str | None = None) -> RDBStorage:

@@ -10,7 +10,7 @@ from typing import Any
 import yaml
 
 from ..fit import packaged_config
-from .spec import SCALES, SweepSpec
+from .spec import SCALES, SweepSpec, scale_label
 
 
 def set_dotted(config: dict[str, Any], key: str, value: Any) -> None:
@@ -50,7 +50,7 @@ def base_config(spec: SweepSpec, scale: str | None) -> tuple[dict[str, Any], str
     else:
         path = spec.path.parent / name if (spec.path.parent / name).is_file() else Path(name)
     config = yaml.safe_load(path.read_text()) or {}
-    return config, (name if name in SCALES else "custom")
+    return config, scale_label(spec, scale)
 
 
 def parse_sets(items: list[str]) -> dict[str, Any]:
