@@ -60,20 +60,18 @@ class Measurement:
 
 
 def measure(fn: Callable[[], object], device: torch.device, repeats: int = 3, warmup: int = 1) -> Measurement:
-    """Median wall time of ``fn`` over ``repeats`` calls after ``warmup``, and the peak memory of one call."""
+    """Median wall time of ``fn`` over ``repeats`` calls after ``warmup``, and the peak memory over them."""
     sync = torch.cuda.synchronize if device.type == "cuda" else (lambda *_: None)
     for _ in range(warmup):
         fn()
     sync(device)
-    with PeakMemory(device) as mem:
-        fn()
-        sync(device)
     times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        sync(device)
-        times.append(time.perf_counter() - start)
+    with PeakMemory(device) as mem:
+        for _ in range(repeats):
+            start = time.perf_counter()
+            fn()
+            sync(device)
+            times.append(time.perf_counter() - start)
     times.sort()
     return Measurement(times[len(times) // 2], mem.peak / 2**20)
 

@@ -5,7 +5,13 @@ against a plain per-image, per-pair implementation of the same step, in the same
 
 The plain step is the reference's shape (SPEC Part B 5.1, 8.8): the plain layer-by-layer network, one
 forward per image and per pair (I0 again for each second view), and the same loss terms evaluated one
-sample at a time. The batched step is ``HyKeyLitModule.compute_losses``: one forward over all views.
+sample at a time. The batched step is ``HyKeyLitModule.compute_losses``: one forward of the fast network over
+all views, descriptors computed only at the sampled points (``HeadDescriptorField``).
+
+On the CPU a large part of both steps is the kernel mapping fresh pages for every large tensor (glibc
+returns them to the system on free). ``MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=100000000000`` keeps freed
+memory in the process, at the cost of a larger resident set; ``THP_MEM_ALLOC_ENABLE=1`` (PyTorch) uses huge
+pages instead. Either changes both columns; docs/expected_numbers.md lists measured tables.
 """
 
 from __future__ import annotations

@@ -11,7 +11,9 @@ import torch
 from hykey_lit import HyKeyNet
 from hykey_lit.data import HyKeyDataModule
 from hykey_lit.fit import main as fit_main
+from hykey_lit.models.descriptor_field import HeadDescriptorField
 from hykey_lit.training import HyKeyLitModule
+from hykey_lit.training import module as module_code
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +52,22 @@ def test_zero_weight_removes_the_term_and_the_second_view(batch: dict) -> None:
     assert seen == [2 * batch["image0"].shape[0]]  # I0 and I1 only while the epipolar term is off
     module.compute_losses(batch, epi_weight=0.25)
     assert seen[-1] == 2 * batch["image0"].shape[0] + batch["index2"].numel()
+
+
+def test_losses_are_the_same_with_sparse_and_dense_descriptors(batch: dict, monkeypatch: pytest.MonkeyPatch) -> None:
+    module = small_module()
+    calls = []
+    sample = HeadDescriptorField.sample
+    monkeypatch.setattr(HeadDescriptorField, "sample", lambda self, pts: calls.append(1) or sample(self, pts))
+    torch.manual_seed(5)  # the same random points in both runs
+    sparse = module.compute_losses(batch, epi_weight=0.25)
+    assert len(calls) == 3  # I0, I1 and I2 read their descriptors through the field
+    monkeypatch.setattr(module_code, "_accepts_sparse_descriptors", lambda network: False)
+    torch.manual_seed(5)
+    dense = module.compute_losses(batch, epi_weight=0.25)
+    assert len(calls) == 3 and set(sparse) == set(dense) == {"pk", "rp", "rel", "desc", "epi"}
+    for name in dense:
+        assert torch.allclose(sparse[name], dense[name], rtol=1e-4, atol=1e-6), name
 
 
 def test_unknown_term_is_an_error() -> None:

@@ -37,9 +37,10 @@ class DenseKeypointNet(nn.Module):
     def dense(self, x: Tensor) -> tuple[Tensor, Tensor]:
         raise NotImplementedError
 
-    def forward(self, x: Tensor) -> dict[str, Tensor]:
+    def forward(self, x: Tensor, sparse_descriptors: bool = False) -> dict[str, Tensor]:
         """``scores`` (B, 1, H, W) in [0, 1], ``descriptors`` (B, D, H, W) unit norm, both zero where
-        ``valid`` (B, 1, H, W) is False (SPEC Part B 1.9)."""
+        ``valid`` (B, 1, H, W) is False (SPEC Part B 1.9). ``sparse_descriptors`` is accepted for HyKeyNet's
+        interface; these networks always return the dense map."""
         self._check_input(x)
         h, w = x.shape[-2:]
         valid = intensity_mask(x, self.mask_min, self.mask_max)

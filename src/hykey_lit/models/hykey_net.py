@@ -9,6 +9,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from .base import DenseKeypointNet
+from .cpu_conv import conv3x3
+from .descriptor_field import HeadDescriptorField
 from .masking import MASK_MAX_MEAN, MASK_MIN_MEAN, intensity_mask
 from .spectral_conv import as_nchw, as_nhwc, fold_batch_norm, spectral_conv_bn_relu
 from .upsampled_conv import conv3x3_of_upsampled
@@ -67,9 +69,11 @@ class HyKeyNet(DenseKeypointNet):
         temperature: DKD soft-argmax temperature (paper 0.1).
         top_k: default keypoints per image for ``detect``.
         mask_min, mask_max: bounds of the intensity validity mask (SPEC Part B 1.9).
-        implementation: ``"fast"`` (Conv3d as batched 2D convs, folded eval batch norms, the coarse head input
-            convolved before upsampling; see ``spectral_conv`` and ``upsampled_conv``) or ``"plain"`` (the
-            layers as written, nn.Conv3d and all). Same parameters and outputs (up to float rounding).
+        implementation: ``"fast"`` (Conv3d as batched 2D convs without the taps that only see padding, folded
+            eval batch norms, the coarse head input convolved before upsampling, a faster CPU conv backward,
+            descriptors only where sampled on request; see ``spectral_conv``, ``upsampled_conv``, ``cpu_conv``
+            and ``descriptor_field``) or ``"plain"`` (the layers as written, nn.Conv3d and all). Same
+            parameters and outputs (up to float rounding).
     """
 
     pad_multiple = 32
@@ -136,11 +140,14 @@ class HyKeyNet(DenseKeypointNet):
                 features.append(as_nchw(h.mean(dim=1)))
         return features
 
-    def forward(self, x: Tensor) -> dict[str, Tensor]:
+    def forward(self, x: Tensor, sparse_descriptors: bool = False) -> dict[str, Tensor | HeadDescriptorField]:
         """Dense scores and descriptors.
 
         Args:
             x: (B, bands, H, W) normalised cube in [0, 1]; any H, W.
+            sparse_descriptors: return the descriptors as a ``HeadDescriptorField`` that computes them only
+                where they are sampled (training samples ~1,000 points per image; see ``descriptor_field``).
+                Same values; the fast implementation only (the plain one returns the dense map).
 
         Returns:
             ``scores`` (B, 1, H, W) in [0, 1], ``descriptors`` (B, D, H, W) unit norm, both zero where
@@ -158,13 +165,21 @@ class HyKeyNet(DenseKeypointNet):
             head = F.relu(self.head_bn(self.head_conv(torch.cat(up, dim=1))))
             out = self.out_conv(head)[..., :h, :w]
         else:
-            out = self._fast_head(features, size, h, w)
+            head = self._fast_head(features, size, h, w)
+            if sparse_descriptors:
+                weight, bias = self.out_conv.weight, self.out_conv.bias
+                logits = F.conv2d(head[..., : h + 1, : w + 1], weight[-1:], bias[-1:], padding=1)[..., :h, :w]
+                field = HeadDescriptorField(head, weight[:-1], bias[:-1], valid)
+                return {"scores": torch.sigmoid(logits) * valid.to(logits.dtype), "descriptors": field,
+                        "valid": valid}
+            out = self.out_conv(head[..., : h + 1, : w + 1])[..., :h, :w]
         validf = valid.to(out.dtype)
         scores = torch.sigmoid(out[:, -1:]) * validf
         descriptors = F.normalize(out[:, :-1], dim=1, eps=1e-12) * validf
         return {"scores": scores, "descriptors": descriptors, "valid": valid}
 
     def _fast_head(self, features: list[Tensor], size: tuple[int, int], h: int, w: int) -> Tensor:
+        """The ReLU'd head map (B, D, rows, cols), channels-last; rows/cols cover the crop plus one."""
         rows, cols = size
         if not self.head_bn.training:
             # In eval the head only needs the padded rows/columns that touch the crop, one per 3x3 conv:
@@ -178,8 +193,6 @@ class HyKeyNet(DenseKeypointNet):
         *fine, coarse = features
         n_fine = sum(f.shape[1] for f in fine)
         up = [F.interpolate(f, size=size, mode="bilinear", align_corners=True)[..., :rows, :cols] for f in fine]
-        pre = F.conv2d(torch.cat(up, dim=1), weight[:, :n_fine].contiguous(memory_format=torch.channels_last),
-                       bias, padding=1)
+        pre = conv3x3(torch.cat(up, dim=1), weight[:, :n_fine].contiguous(memory_format=torch.channels_last), bias)
         pre = pre + conv3x3_of_upsampled(coarse, weight[:, n_fine:], size, (rows, cols))
-        head = F.relu(pre if folded else self.head_bn(pre), inplace=True)
-        return self.out_conv(head[..., : h + 1, : w + 1])[..., :h, :w]
+        return F.relu(pre if folded else self.head_bn(pre), inplace=True)

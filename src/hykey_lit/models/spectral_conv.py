@@ -9,6 +9,8 @@ Features on this path are stored "band-major, channels-last": a contiguous (B, D
 - the stacked input of every output band is one copy of contiguous C-runs (the weight is permuted to match),
 - each conv reads and writes the channels-last layout its fast kernels prefer, with no reorder,
 - BatchNorm3d is a 2D batch norm over (B * D, C, H, W): the same statistics over (B, D, H, W).
+Where a cube has one output band (stages 2 and 3) the spectral taps that only read padding are left out of
+the stack (``kept_taps``), and the stacking has a written-out backward (``_SpectralWindows``).
 The parameters keep the paper's Conv3d/BatchNorm3d shapes, so checkpoints load into either path.
 """
 
@@ -17,6 +19,9 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+from torch.autograd.function import FunctionCtx, once_differentiable
+
+from .cpu_conv import conv3x3
 
 
 def as_nchw(x: Tensor) -> Tensor:
@@ -29,32 +34,76 @@ def as_nhwc(x: Tensor) -> Tensor:
     return x.permute(0, 2, 3, 1).contiguous()
 
 
-def spectral_windows(x: Tensor) -> Tensor:
-    """Stack each output band's three input bands as channels.
+def kept_taps(bands: int) -> tuple[int, ...]:
+    """The spectral kernel taps (0: band 2d - 1, 1: band 2d, 2: band 2d + 1) that can see a band of a cube with
+    ``bands`` bands. With one output band the outer taps read only the zero padding (all of tap 0, and tap 2
+    of a one-band cube), so they are dropped: exact, and it skips 1/3 to 2/3 of the work of stages 2 and 3."""
+    if bands > 2:
+        return (0, 1, 2)
+    return (1, 2) if bands == 2 else (1,)
+
+
+class _SpectralWindows(torch.autograd.Function):
+    """Forward: one copy of the input into the stacked windows. Backward written out as well: autograd of
+    the slice assignments allocates and zero-fills a full-size gradient per slice (3 s of a 32 s CPU step)."""
+
+    @staticmethod
+    def forward(ctx: FunctionCtx, x: Tensor, taps: tuple[int, ...]) -> Tensor:
+        b, d, h, w, c = x.shape
+        d_out = (d - 1) // 2 + 1
+        upper = d // 2  # output bands whose band 2d + 1 exists
+        windows = x.new_empty(b, d_out, h, w, len(taps), c)
+        for slot, tap in enumerate(taps):
+            if tap == 1:
+                windows[:, :, :, :, slot] = x[:, 0::2]
+            elif tap == 0:
+                windows[:, 0, :, :, slot] = 0
+                windows[:, 1:, :, :, slot] = x[:, 1 : 2 * d_out - 2 : 2]
+            else:
+                windows[:, :upper, :, :, slot] = x[:, 1::2][:, :upper]
+                windows[:, upper:, :, :, slot] = 0
+        ctx.taps, ctx.bands = taps, d
+        return windows
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: FunctionCtx, grad: Tensor) -> tuple[Tensor, None]:
+        taps, d = ctx.taps, ctx.bands
+        b, d_out, h, w, _, c = grad.shape
+        grad_x = grad.new_empty(b, d, h, w, c)
+        grad_x[:, 0::2] = grad[:, :, :, :, taps.index(1)]
+        odd = grad_x[:, 1::2]  # band 2d + 1: tap 2 of output band d, tap 0 of output band d + 1
+        if odd.shape[1]:
+            odd.copy_(grad[:, : d // 2, :, :, taps.index(2)])
+            if 0 in taps:
+                odd[:, : d_out - 1] += grad[:, 1:, :, :, taps.index(0)]
+        return grad_x, None
+
+
+def spectral_windows(x: Tensor, taps: tuple[int, ...] | None = None) -> Tensor:
+    """Stack each output band's input bands as channels.
 
     Args:
         x: (B, D, H, W, C) band-major channels-last features.
+        taps: the spectral taps to stack (default ``kept_taps(D)``).
 
     Returns:
-        (B * D_out, H, W, 3 * C), D_out = (D - 1) // 2 + 1; channel k * C + c holds channel c of input band
-        2 * d - 1 + k (zero outside the cube: Conv3d's spectral padding of 1).
+        (B * D_out, H, W, T * C), D_out = (D - 1) // 2 + 1, T = len(taps); channel i * C + c holds channel c
+        of input band 2 * d - 1 + taps[i] (zero outside the cube: Conv3d's spectral padding of 1).
     """
-    b, d, h, w, c = x.shape
-    d_out = (d - 1) // 2 + 1
-    # Filled slice by slice: one copy of the input, where pad + unfold + reshape would make two.
-    windows = x.new_empty(b, d_out, h, w, 3, c)
-    windows[:, :, :, :, 1] = x[:, 0::2]
-    windows[:, 0, :, :, 0] = 0
-    windows[:, 1:, :, :, 0] = x[:, 1 : 2 * d_out - 2 : 2]
-    upper = d // 2  # output bands whose band 2d + 1 exists
-    windows[:, :upper, :, :, 2] = x[:, 1::2][:, :upper]
-    windows[:, upper:, :, :, 2] = 0
-    return windows.view(b * d_out, h, w, 3 * c)
+    taps = kept_taps(x.shape[1]) if taps is None else taps
+    windows = _SpectralWindows.apply(x, taps)
+    b, d_out, h, w, t, c = windows.shape
+    return windows.view(b * d_out, h, w, t * c)
 
 
-def spectral_weight(conv: nn.Conv3d) -> Tensor:
-    """Conv3d weight (C_out, C, 3, 3, 3) as the matching Conv2d weight (C_out, 3 * C, 3, 3), channels-last."""
-    weight = conv.weight.transpose(1, 2).reshape(conv.out_channels, -1, *conv.weight.shape[-2:])
+def spectral_weight(conv: nn.Conv3d, taps: tuple[int, ...] = (0, 1, 2)) -> Tensor:
+    """Conv3d weight (C_out, C, 3, 3, 3) as the matching Conv2d weight (C_out, T * C, 3, 3) of the windows of
+    ``taps``, channels-last."""
+    weight = conv.weight.transpose(1, 2)  # (C_out, 3 spectral taps, C, 3, 3)
+    if taps != (0, 1, 2):
+        weight = weight[:, list(taps)]
+    weight = weight.reshape(conv.out_channels, -1, *conv.weight.shape[-2:])
     return weight.contiguous(memory_format=torch.channels_last)
 
 
@@ -75,9 +124,10 @@ def spectral_conv_bn_relu(x: Tensor, conv: nn.Conv3d, bn: nn.BatchNorm3d) -> Ten
     updates the running ones exactly as nn.BatchNorm3d does; in eval it is folded into the convolution.
     """
     b = x.shape[0]
-    windows = as_nchw(spectral_windows(x))
+    taps = kept_taps(x.shape[1])
+    windows = as_nchw(spectral_windows(x, taps))
     if bn.training or not bn.track_running_stats:
-        out = F.conv2d(windows, spectral_weight(conv), conv.bias, padding=1)
+        out = conv3x3(windows, spectral_weight(conv, taps), conv.bias)
         momentum = 0.0 if bn.momentum is None else bn.momentum
         if bn.training and bn.track_running_stats and bn.num_batches_tracked is not None:
             bn.num_batches_tracked.add_(1)
@@ -85,7 +135,7 @@ def spectral_conv_bn_relu(x: Tensor, conv: nn.Conv3d, bn: nn.BatchNorm3d) -> Ten
                 momentum = 1.0 / float(bn.num_batches_tracked)
         out = F.batch_norm(out, bn.running_mean, bn.running_var, bn.weight, bn.bias, True, momentum, bn.eps)
     else:
-        weight, bias = fold_batch_norm(spectral_weight(conv), conv.bias, bn)
+        weight, bias = fold_batch_norm(spectral_weight(conv, taps), conv.bias, bn)
         out = F.conv2d(windows, weight.contiguous(memory_format=torch.channels_last), bias, padding=1)
     out = F.relu(out, inplace=True)
     nhwc = as_nhwc(out)

@@ -15,6 +15,7 @@ from torch import Tensor, nn
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
 from ..metrics import PlanarMetrics, PoseMetrics, mutual_nearest_matches, pair_pose_error
 from ..models import HyKeyNet
+from ..models.descriptor_field import HeadDescriptorField
 
 
 def network_spec(network: nn.Module) -> dict[str, Any]:
@@ -28,9 +29,14 @@ def build_network(spec: dict[str, Any]) -> nn.Module:
     return getattr(importlib.import_module(module), name)(**spec.get("init_args", {}))
 
 
-def _split(outputs: dict[str, Tensor], sizes: list[int]) -> list[dict[str, Tensor]]:
-    parts = {k: torch.split(v, sizes) for k, v in outputs.items()}
+def _split(outputs: dict[str, Any], sizes: list[int]) -> list[dict[str, Any]]:
+    parts = {k: v.split(sizes) if isinstance(v, HeadDescriptorField) else torch.split(v, sizes)
+             for k, v in outputs.items()}
     return [{k: parts[k][i] for k in parts} for i in range(len(sizes))]
+
+
+def _accepts_sparse_descriptors(network: nn.Module) -> bool:
+    return "sparse_descriptors" in inspect.signature(network.forward).parameters
 
 
 class HyKeyLitModule(L.LightningModule):
@@ -130,7 +136,9 @@ class HyKeyLitModule(L.LightningModule):
         rows2 = batch["index2"]
         use_epi = epi_weight > 0 and rows2.numel() > 0 and "image2" in batch
         views = [image0, image1] + ([batch["image2"]] if use_epi else [])
-        outputs = _split(self.network(torch.cat(views)), [v.shape[0] for v in views])
+        # the losses read descriptors at the keypoints only: networks that can skip the dense map do
+        sparse = {"sparse_descriptors": True} if _accepts_sparse_descriptors(self.network) else {}
+        outputs = _split(self.network(torch.cat(views), **sparse), [v.shape[0] for v in views])
         hp = self.hparams
         n_random = hp.top_k if hp.random_points else 0
         radius = getattr(self.network, "radius", 2)
