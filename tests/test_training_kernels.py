@@ -7,7 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from hykey_lit import HyKeyNet
-from hykey_lit.models import sample_descriptors
+from hykey_lit.models import cpu_conv, sample_descriptors, spectral_conv
 from hykey_lit.models.cpu_conv import conv3x3
 from hykey_lit.models.descriptor_field import HeadDescriptorField
 from hykey_lit.models.spectral_conv import kept_taps, spectral_windows
@@ -109,3 +109,23 @@ def test_plain_implementation_returns_the_dense_map() -> None:
     with torch.no_grad():
         out = net(torch.rand(1, 16, 32, 32), sparse_descriptors=True)
     assert isinstance(out["descriptors"], torch.Tensor) and out["descriptors"].shape == (1, 8, 32, 32)
+
+
+@pytest.mark.parametrize("bands", [2, 5, 8])
+def test_spectral_conv_saving_its_input_equals_stack_then_conv(bands: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    # tiny chunk sizes: the backward stacks and reduces one image at a time
+    monkeypatch.setattr(spectral_conv, "_STACK_BYTES", 1)
+    monkeypatch.setattr(cpu_conv, "_COPY_BYTES", 1)
+    torch.manual_seed(bands)
+    x = torch.rand(3, bands, 6, 7, 4, dtype=torch.float64, requires_grad=True)
+    taps = kept_taps(bands)
+    weight = torch.randn(5, 4 * len(taps), 3, 3, dtype=torch.float64, requires_grad=True)
+    bias = torch.randn(5, dtype=torch.float64, requires_grad=True)
+    ours = spectral_conv._SpectralConv.apply(x, weight, bias, taps)
+    ref = F.conv2d(reference_windows(x).view(-1, 6, 7, 3, 4)[..., list(taps), :].flatten(3).permute(0, 3, 1, 2),
+                   weight, bias, padding=1)
+    assert torch.allclose(ours, ref)
+    g = torch.randn_like(ref)
+    for a, b in zip(torch.autograd.grad((ours * g).sum(), (x, weight, bias)),
+                    torch.autograd.grad((ref * g).sum(), (x, weight, bias))):
+        assert torch.allclose(a, b, atol=1e-10)

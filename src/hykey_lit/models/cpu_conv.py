@@ -32,24 +32,36 @@ class _Conv3x3(torch.autograd.Function):
         grad_x = F.conv_transpose2d(grad, weight, padding=1) if ctx.needs_input_grad[0] else None
         grad_w = grad_b = None
         if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:
-            # in chunks of images, so that the contiguous copies stay small beside the saved activations
-            per_image = (x[0].numel() + grad[0].numel()) * x.element_size()
-            step = max(1, _COPY_BYTES // max(per_image, 1))
-            weight_c = weight.contiguous()
-            for start in range(0, x.shape[0], step):
-                _, gw, gb = torch.ops.aten.convolution_backward(
-                    grad[start : start + step].contiguous(), x[start : start + step].contiguous(), weight_c,
-                    [weight.shape[0]] if ctx.has_bias else None, [1, 1], [1, 1], [1, 1], False, [0, 0], 1,
-                    [False, True, ctx.has_bias])
-                grad_w = gw if grad_w is None else grad_w + gw
-                if ctx.has_bias:
-                    grad_b = gb if grad_b is None else grad_b + gb
+            grad_w, grad_b = conv3x3_weight_grad(grad, x, weight, ctx.has_bias)
         return grad_x, grad_w, grad_b
+
+
+def conv3x3_weight_grad(grad: Tensor, x: Tensor, weight: Tensor, has_bias: bool) -> tuple[Tensor, Tensor | None]:
+    """Weight and bias gradients of ``F.conv2d(x, weight, padding=1)`` from the contiguous oneDNN kernel, in
+    chunks of images so that the contiguous copies stay small beside the saved activations."""
+    per_image = (x[0].numel() + grad[0].numel()) * x.element_size()
+    step = max(1, _COPY_BYTES // max(per_image, 1))
+    weight_c = weight.contiguous()
+    grad_w = grad_b = None
+    for start in range(0, x.shape[0], step):
+        _, gw, gb = torch.ops.aten.convolution_backward(
+            grad[start : start + step].contiguous(), x[start : start + step].contiguous(), weight_c,
+            [weight.shape[0]] if has_bias else None, [1, 1], [1, 1], [1, 1], False, [0, 0], 1,
+            [False, True, has_bias])
+        grad_w = gw if grad_w is None else grad_w + gw
+        if has_bias:
+            grad_b = gb if grad_b is None else grad_b + gb
+    return grad_w, grad_b
+
+
+def uses_cpu_backward(x: Tensor, weight: Tensor) -> bool:
+    """Whether a convolution of ``x`` should take this module's backward: CPU training, no autocast."""
+    return (x.device.type == "cpu" and torch.is_grad_enabled() and not torch.is_autocast_enabled("cpu")
+            and (x.requires_grad or weight.requires_grad))
 
 
 def conv3x3(x: Tensor, weight: Tensor, bias: Tensor | None = None) -> Tensor:
     """``F.conv2d(x, weight, bias, padding=1)``, with the faster CPU backward described above."""
-    if (x.device.type != "cpu" or not torch.is_grad_enabled() or torch.is_autocast_enabled("cpu")
-            or not (x.requires_grad or weight.requires_grad)):
+    if not uses_cpu_backward(x, weight):
         return F.conv2d(x, weight, bias, padding=1)
     return _Conv3x3.apply(x, weight, bias)

@@ -10,7 +10,8 @@ Features on this path are stored "band-major, channels-last": a contiguous (B, D
 - each conv reads and writes the channels-last layout its fast kernels prefer, with no reorder,
 - BatchNorm3d is a 2D batch norm over (B * D, C, H, W): the same statistics over (B, D, H, W).
 Where a cube has one output band (stages 2 and 3) the spectral taps that only read padding are left out of
-the stack (``kept_taps``), and the stacking has a written-out backward (``_SpectralWindows``).
+the stack (``kept_taps``). The stacking has a written-out backward (``_SpectralWindows``), and in CPU
+training the stacking and the convolution are one step that saves the smaller input (``_SpectralConv``).
 The parameters keep the paper's Conv3d/BatchNorm3d shapes, so checkpoints load into either path.
 """
 
@@ -21,7 +22,9 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.autograd.function import FunctionCtx, once_differentiable
 
-from .cpu_conv import conv3x3
+from .cpu_conv import conv3x3_weight_grad, uses_cpu_backward
+
+_STACK_BYTES = 1024 * 2**20
 
 
 def as_nchw(x: Tensor) -> Tensor:
@@ -43,41 +46,86 @@ def kept_taps(bands: int) -> tuple[int, ...]:
     return (1, 2) if bands == 2 else (1,)
 
 
+def _stack(x: Tensor, taps: tuple[int, ...]) -> Tensor:
+    """(B, D, H, W, C) -> (B, D_out, H, W, T, C) windows: one copy of the input."""
+    b, d, h, w, c = x.shape
+    d_out = (d - 1) // 2 + 1
+    upper = d // 2  # output bands whose band 2d + 1 exists
+    windows = x.new_empty(b, d_out, h, w, len(taps), c)
+    for slot, tap in enumerate(taps):
+        if tap == 1:
+            windows[:, :, :, :, slot] = x[:, 0::2]
+        elif tap == 0:
+            windows[:, 0, :, :, slot] = 0
+            windows[:, 1:, :, :, slot] = x[:, 1 : 2 * d_out - 2 : 2]
+        else:
+            windows[:, :upper, :, :, slot] = x[:, 1::2][:, :upper]
+            windows[:, upper:, :, :, slot] = 0
+    return windows
+
+
+def _unstack_grad(grad: Tensor, taps: tuple[int, ...], bands: int) -> Tensor:
+    """The input gradient of ``_stack``: (B, D_out, H, W, T, C) -> (B, D, H, W, C)."""
+    b, d_out, h, w, _, c = grad.shape
+    grad_x = grad.new_empty(b, bands, h, w, c)
+    grad_x[:, 0::2] = grad[:, :, :, :, taps.index(1)]
+    odd = grad_x[:, 1::2]  # band 2d + 1: tap 2 of output band d, tap 0 of output band d + 1
+    if odd.shape[1]:
+        odd.copy_(grad[:, : bands // 2, :, :, taps.index(2)])
+        if 0 in taps:
+            odd[:, : d_out - 1] += grad[:, 1:, :, :, taps.index(0)]
+    return grad_x
+
+
 class _SpectralWindows(torch.autograd.Function):
-    """Forward: one copy of the input into the stacked windows. Backward written out as well: autograd of
-    the slice assignments allocates and zero-fills a full-size gradient per slice (3 s of a 32 s CPU step)."""
+    """The stacking with a written-out backward: autograd of the slice assignments allocates and zero-fills
+    a full-size gradient per slice (3 s of a 32 s CPU step)."""
 
     @staticmethod
     def forward(ctx: FunctionCtx, x: Tensor, taps: tuple[int, ...]) -> Tensor:
-        b, d, h, w, c = x.shape
-        d_out = (d - 1) // 2 + 1
-        upper = d // 2  # output bands whose band 2d + 1 exists
-        windows = x.new_empty(b, d_out, h, w, len(taps), c)
-        for slot, tap in enumerate(taps):
-            if tap == 1:
-                windows[:, :, :, :, slot] = x[:, 0::2]
-            elif tap == 0:
-                windows[:, 0, :, :, slot] = 0
-                windows[:, 1:, :, :, slot] = x[:, 1 : 2 * d_out - 2 : 2]
-            else:
-                windows[:, :upper, :, :, slot] = x[:, 1::2][:, :upper]
-                windows[:, upper:, :, :, slot] = 0
-        ctx.taps, ctx.bands = taps, d
-        return windows
+        ctx.taps, ctx.bands = taps, x.shape[1]
+        return _stack(x, taps)
 
     @staticmethod
     @once_differentiable
     def backward(ctx: FunctionCtx, grad: Tensor) -> tuple[Tensor, None]:
-        taps, d = ctx.taps, ctx.bands
-        b, d_out, h, w, _, c = grad.shape
-        grad_x = grad.new_empty(b, d, h, w, c)
-        grad_x[:, 0::2] = grad[:, :, :, :, taps.index(1)]
-        odd = grad_x[:, 1::2]  # band 2d + 1: tap 2 of output band d, tap 0 of output band d + 1
-        if odd.shape[1]:
-            odd.copy_(grad[:, : d // 2, :, :, taps.index(2)])
-            if 0 in taps:
-                odd[:, : d_out - 1] += grad[:, 1:, :, :, taps.index(0)]
-        return grad_x, None
+        return _unstack_grad(grad, ctx.taps, ctx.bands), None
+
+
+class _SpectralConv(torch.autograd.Function):
+    """Stacking + 3x3 conv in one step that saves its (B, D, H, W, C) input rather than the windows (1.5x its
+    size, 3.4 GB at 272x512 batch 6 for stage 1): the input is kept anyway, as the previous ReLU's output, and
+    the backward stacks it again for the weight gradient. CPU training only (``cpu_conv``)."""
+
+    @staticmethod
+    def forward(ctx: FunctionCtx, x: Tensor, weight: Tensor, bias: Tensor | None, taps: tuple[int, ...]) -> Tensor:
+        ctx.save_for_backward(x, weight)
+        ctx.taps, ctx.has_bias = taps, bias is not None
+        b, d_out, h, w, t, c = (windows := _stack(x, taps)).shape
+        return F.conv2d(as_nchw(windows.view(b * d_out, h, w, t * c)), weight, bias, padding=1)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: FunctionCtx, grad: Tensor) -> tuple[Tensor | None, Tensor | None, Tensor | None, None]:
+        x, weight = ctx.saved_tensors
+        b, d, h, w, c = x.shape
+        t = len(ctx.taps)
+        grad_x = None
+        if ctx.needs_input_grad[0]:
+            grad_windows = as_nhwc(F.conv_transpose2d(grad, weight, padding=1))
+            grad_x = _unstack_grad(grad_windows.view(b, -1, h, w, t, c), ctx.taps, d)
+        grad_w = grad_b = None
+        if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:
+            d_out = grad.shape[0] // b
+            step = max(1, _STACK_BYTES // max(d_out * h * w * t * c * x.element_size(), 1))
+            for start in range(0, b, step):  # stacked again a few images at a time
+                windows = as_nchw(_stack(x[start : start + step], ctx.taps).view(-1, h, w, t * c))
+                gw, gb = conv3x3_weight_grad(grad[start * d_out : (start + step) * d_out], windows, weight,
+                                             ctx.has_bias)
+                grad_w = gw if grad_w is None else grad_w + gw
+                if gb is not None:
+                    grad_b = gb if grad_b is None else grad_b + gb
+        return grad_x, grad_w, grad_b, None
 
 
 def spectral_windows(x: Tensor, taps: tuple[int, ...] | None = None) -> Tensor:
@@ -125,9 +173,12 @@ def spectral_conv_bn_relu(x: Tensor, conv: nn.Conv3d, bn: nn.BatchNorm3d) -> Ten
     """
     b = x.shape[0]
     taps = kept_taps(x.shape[1])
-    windows = as_nchw(spectral_windows(x, taps))
     if bn.training or not bn.track_running_stats:
-        out = conv3x3(windows, spectral_weight(conv, taps), conv.bias)
+        weight = spectral_weight(conv, taps)
+        if uses_cpu_backward(x, weight):
+            out = _SpectralConv.apply(x, weight, conv.bias, taps)
+        else:
+            out = F.conv2d(as_nchw(spectral_windows(x, taps)), weight, conv.bias, padding=1)
         momentum = 0.0 if bn.momentum is None else bn.momentum
         if bn.training and bn.track_running_stats and bn.num_batches_tracked is not None:
             bn.num_batches_tracked.add_(1)
@@ -136,7 +187,8 @@ def spectral_conv_bn_relu(x: Tensor, conv: nn.Conv3d, bn: nn.BatchNorm3d) -> Ten
         out = F.batch_norm(out, bn.running_mean, bn.running_var, bn.weight, bn.bias, True, momentum, bn.eps)
     else:
         weight, bias = fold_batch_norm(spectral_weight(conv, taps), conv.bias, bn)
-        out = F.conv2d(windows, weight.contiguous(memory_format=torch.channels_last), bias, padding=1)
+        out = F.conv2d(as_nchw(spectral_windows(x, taps)), weight.contiguous(memory_format=torch.channels_last),
+                       bias, padding=1)
     out = F.relu(out, inplace=True)
     nhwc = as_nhwc(out)
     return nhwc.view(b, -1, *nhwc.shape[1:])
