@@ -10,6 +10,8 @@ The numbers are oneDNN's, not ours; on a GPU (cuDNN) and under autocast the plai
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor
@@ -39,15 +41,20 @@ class _Conv3x3(torch.autograd.Function):
 def conv3x3_weight_grad(grad: Tensor, x: Tensor, weight: Tensor, has_bias: bool) -> tuple[Tensor, Tensor | None]:
     """Weight and bias gradients of ``F.conv2d(x, weight, padding=1)`` from the contiguous oneDNN kernel, in
     chunks of images so that the contiguous copies stay small beside the saved activations."""
-    per_image = (x[0].numel() + grad[0].numel()) * x.element_size()
-    step = max(1, _COPY_BYTES // max(per_image, 1))
+    step = max(1, _COPY_BYTES // max((x[0].numel() + grad[0].numel()) * x.element_size(), 1))
+    chunks = ((grad[i : i + step], x[i : i + step]) for i in range(0, x.shape[0], step))
+    return accumulate_weight_grad(chunks, weight, has_bias)
+
+
+def accumulate_weight_grad(chunks: Iterable[tuple[Tensor, Tensor]], weight: Tensor, has_bias: bool
+                           ) -> tuple[Tensor, Tensor | None]:
+    """Sum of the weight (and bias) gradients over (output gradient, input) chunks of one 3x3 convolution."""
     weight_c = weight.contiguous()
     grad_w = grad_b = None
-    for start in range(0, x.shape[0], step):
+    for grad, x in chunks:
         _, gw, gb = torch.ops.aten.convolution_backward(
-            grad[start : start + step].contiguous(), x[start : start + step].contiguous(), weight_c,
-            [weight.shape[0]] if has_bias else None, [1, 1], [1, 1], [1, 1], False, [0, 0], 1,
-            [False, True, has_bias])
+            grad.contiguous(), x.contiguous(), weight_c, [weight.shape[0]] if has_bias else None, [1, 1], [1, 1],
+            [1, 1], False, [0, 0], 1, [False, True, has_bias])
         grad_w = gw if grad_w is None else grad_w + gw
         if has_bias:
             grad_b = gb if grad_b is None else grad_b + gb

@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.autograd.function import FunctionCtx, once_differentiable
 
-from .cpu_conv import conv3x3_weight_grad, uses_cpu_backward
+from .cpu_conv import accumulate_weight_grad, uses_cpu_backward
 
 _STACK_BYTES = 1024 * 2**20
 
@@ -118,13 +118,9 @@ class _SpectralConv(torch.autograd.Function):
         if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:
             d_out = grad.shape[0] // b
             step = max(1, _STACK_BYTES // max(d_out * h * w * t * c * x.element_size(), 1))
-            for start in range(0, b, step):  # stacked again a few images at a time
-                windows = as_nchw(_stack(x[start : start + step], ctx.taps).view(-1, h, w, t * c))
-                gw, gb = conv3x3_weight_grad(grad[start * d_out : (start + step) * d_out], windows, weight,
-                                             ctx.has_bias)
-                grad_w = gw if grad_w is None else grad_w + gw
-                if gb is not None:
-                    grad_b = gb if grad_b is None else grad_b + gb
+            chunks = ((grad[i * d_out : (i + step) * d_out],  # stacked again a few images at a time
+                       as_nchw(_stack(x[i : i + step], ctx.taps).view(-1, h, w, t * c))) for i in range(0, b, step))
+            grad_w, grad_b = accumulate_weight_grad(chunks, weight, ctx.has_bias)
         return grad_x, grad_w, grad_b, None
 
 
@@ -148,9 +144,7 @@ def spectral_windows(x: Tensor, taps: tuple[int, ...] | None = None) -> Tensor:
 def spectral_weight(conv: nn.Conv3d, taps: tuple[int, ...] = (0, 1, 2)) -> Tensor:
     """Conv3d weight (C_out, C, 3, 3, 3) as the matching Conv2d weight (C_out, T * C, 3, 3) of the windows of
     ``taps``, channels-last."""
-    weight = conv.weight.transpose(1, 2)  # (C_out, 3 spectral taps, C, 3, 3)
-    if taps != (0, 1, 2):
-        weight = weight[:, list(taps)]
+    weight = conv.weight.transpose(1, 2)[:, list(taps)]  # (C_out, T spectral taps, C, 3, 3)
     weight = weight.reshape(conv.out_channels, -1, *conv.weight.shape[-2:])
     return weight.contiguous(memory_format=torch.channels_last)
 

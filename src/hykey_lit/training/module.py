@@ -15,7 +15,6 @@ from torch import Tensor, nn
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
 from ..metrics import PlanarMetrics, PoseMetrics, mutual_nearest_matches, pair_pose_error
 from ..models import HyKeyNet
-from ..models.descriptor_field import HeadDescriptorField
 
 
 def network_spec(network: nn.Module) -> dict[str, Any]:
@@ -30,8 +29,7 @@ def build_network(spec: dict[str, Any]) -> nn.Module:
 
 
 def _split(outputs: dict[str, Any], sizes: list[int]) -> list[dict[str, Any]]:
-    parts = {k: v.split(sizes) if isinstance(v, HeadDescriptorField) else torch.split(v, sizes)
-             for k, v in outputs.items()}
+    parts = {k: v.split(sizes) for k, v in outputs.items()}  # tensors and HeadDescriptorField alike
     return [{k: parts[k][i] for k in parts} for i in range(len(sizes))]
 
 
