@@ -10,15 +10,25 @@ from dataclasses import dataclass
 
 import torch
 
+from hykey_lit.training.cpu_memory import allocated_bytes
+
 
 def _rss_bytes() -> int:
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
+def _cpu_bytes() -> int:
+    """malloc's allocated bytes where glibc reports them (right when freed memory is kept for reuse, where
+    the resident set stays at an earlier peak), else the resident set."""
+    allocated = allocated_bytes()
+    return _rss_bytes() if allocated is None else allocated
+
+
 class PeakMemory:
-    """Peak memory above the starting point while the block runs: CUDA allocator peak on a GPU, resident set
-    size sampled every 2 ms on the CPU (PyTorch's CPU allocator keeps no peak counter)."""
+    """Peak memory above the starting point while the block runs: CUDA allocator peak on a GPU, malloc's
+    allocated bytes (or the resident set) sampled every 2 ms on the CPU (PyTorch's CPU allocator keeps no
+    peak counter)."""
 
     def __init__(self, device: torch.device) -> None:
         self.device = device
@@ -30,13 +40,13 @@ class PeakMemory:
             torch.cuda.reset_peak_memory_stats(self.device)
             self._base = torch.cuda.memory_allocated(self.device)
         else:
-            self._base = _rss_bytes()
+            self._base = _cpu_bytes()
             self._stop = threading.Event()
             self._max = self._base
 
             def sample() -> None:
                 while not self._stop.is_set():
-                    self._max = max(self._max, _rss_bytes())
+                    self._max = max(self._max, _cpu_bytes())
                     time.sleep(0.002)
 
             self._thread = threading.Thread(target=sample, daemon=True)
@@ -50,7 +60,7 @@ class PeakMemory:
         else:
             self._stop.set()
             self._thread.join()
-            self.peak = max(self._max, _rss_bytes()) - self._base
+            self.peak = max(self._max, _cpu_bytes()) - self._base
 
 
 @dataclass

@@ -4,14 +4,14 @@ against a plain per-image, per-pair implementation of the same step, in the same
     python benchmarks/training.py [--device cpu|cuda] [--height 272 --width 512] [--repeats 2]
 
 The plain step is the reference's shape (SPEC Part B 5.1, 8.8): the plain layer-by-layer network, one
-forward per image and per pair (I0 again for each second view), and the same loss terms evaluated one
-sample at a time. The batched step is ``HyKeyLitModule.compute_losses``: one forward of the fast network over
-all views, descriptors computed only at the sampled points (``HeadDescriptorField``).
+forward per image (I0, I1 and I2 once each, batch 1), and the same loss terms evaluated one pair at a time
+(DKD again on I0 for its second pair). The batched step is ``HyKeyLitModule.compute_losses``: one forward
+of the fast network over all views, descriptors computed only at the sampled points (``HeadDescriptorField``).
 
-On the CPU a large part of both steps is the kernel mapping fresh pages for every large tensor (glibc
-returns them to the system on free). ``MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=100000000000`` keeps freed
-memory in the process, at the cost of a larger resident set; ``THP_MEM_ALLOC_ENABLE=1`` (PyTorch) uses huge
-pages instead. Either changes both columns; docs/expected_numbers.md lists measured tables.
+On the CPU much of the batched step is the kernel zeroing fresh pages for its large tensors: glibc maps
+each one afresh. ``--keep-freed-memory`` runs both steps with freed memory kept for reuse
+(``hykey_lit.training.cpu_memory``, as ``fit --keep_freed_memory true``). Peak memory is malloc's allocated
+bytes above the start (the resident set where glibc does not report them).
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from _fake_data import training_batch
 from _measure import measure, print_table
 from hykey_lit import HyKeyNet
 from hykey_lit.training import HyKeyLitModule
+from hykey_lit.training.cpu_memory import keep_freed_memory
 
 WEIGHTS = {"pk": 0.5, "rp": 1.0, "rel": 1.0, "desc": 5.0, "epi": 0.25}
 
@@ -47,14 +48,15 @@ def subset(batch: dict, i: int) -> dict:
 
 def plain_step(module: HyKeyLitModule, batch: dict) -> torch.Tensor:
     total = torch.zeros(())
+    planar_terms = [n for n in WEIGHTS if n != "epi"]
     for i in range(batch["image0"].shape[0]):
         one = subset(batch, i)
-        planar = {k: v for k, v in one.items() if k not in ("image2",)}
-        planar["index2"] = torch.zeros(0, dtype=torch.long)
-        losses = module.compute_losses(planar, epi_weight=0.0)  # forward of I0 and I1
+        images = [one["image0"], one["image1"]] + ([one["image2"]] if one["index2"].numel() else [])
+        outputs = [module.network(image) for image in images]  # one forward per image, each image once
+        losses = module.losses_from_outputs(one, outputs, 0.0, planar_terms)  # pair (I0, I1)
         total = total + sum(WEIGHTS[n] * v for n, v in losses.items())
-        if one["index2"].numel():
-            losses = module.compute_losses(one, epi_weight=WEIGHTS["epi"])  # I0 again, I1, I2
+        if len(outputs) == 3:  # pair (I0, I2): DKD again on I0, as the reference does per pair
+            losses = module.losses_from_outputs(one, outputs, WEIGHTS["epi"], ["epi"])
             total = total + WEIGHTS["epi"] * losses["epi"]
     return total
 
@@ -66,8 +68,11 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=512)
     parser.add_argument("--batch", type=int, default=6)
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--keep-freed-memory", action="store_true",
+                        help="on the CPU, keep freed memory for reuse (as fit --keep_freed_memory true)")
     args = parser.parse_args()
     device = torch.device(args.device)
+    kept = device.type == "cpu" and args.keep_freed_memory and keep_freed_memory()
     torch.manual_seed(0)
     batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v
              for k, v in training_batch(args.batch, args.height, args.width).items()}
@@ -88,8 +93,9 @@ def main() -> None:
         plain_step(plain, batch).backward()
         opt_plain.step()
 
-    print(f"device {device}, {args.height}x{args.width}x16, batch {args.batch}, threads {torch.get_num_threads()}",
-          flush=True)
+    memory = ", freed memory kept for reuse" if kept else ""
+    print(f"device {device}, {args.height}x{args.width}x16, batch {args.batch}, threads {torch.get_num_threads()}"
+          f"{memory}", flush=True)
     ours = measure(batched, device, args.repeats)
     print("  measured batched step", flush=True)
     ref = measure(per_image, device, args.repeats)

@@ -22,12 +22,14 @@ from pathlib import Path
 from typing import Any
 
 from lightning.pytorch import Trainer
+from lightning.pytorch.accelerators import CPUAccelerator
 from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, ModelCheckpoint
 from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import CSVLogger, WandbLogger
 
 from .data import HyKeyDataModule
 from .training import HyKeyLitModule
+from .training.cpu_memory import keep_freed_memory
 
 
 def packaged_config(name: str) -> str:
@@ -83,6 +85,10 @@ class HyKeyCLI(LightningCLI):
         parser.add_argument("--wandb.tags", default=[], type=list[str])
         parser.add_argument("--wandb.job_type", default="train")
         parser.add_argument("--wandb.enabled", default=True, type=bool)
+        parser.add_argument("--keep_freed_memory", default=False, type=bool,
+                            help="on the CPU, keep freed memory for reuse instead of returning it to the system "
+                                 "(glibc): ~1.5x faster batched steps at 160x256, but the heap fragments and grows "
+                                 "past the step's peak (out of memory at 272x512 on 24 GB)")
 
     @property
     def run_dir(self) -> Path:
@@ -121,7 +127,10 @@ class HyKeyCLI(LightningCLI):
             trainer_config["logger"] = loggers
         trainer_config["default_root_dir"] = str(run_dir)
         extra = [self._get(self.config_init, c) for c in self._parser(self.subcommand).callback_keys]
-        return self._instantiate_trainer(trainer_config, extra + callbacks)
+        trainer = self._instantiate_trainer(trainer_config, extra + callbacks)
+        if cfg["keep_freed_memory"] and isinstance(trainer.accelerator, CPUAccelerator):
+            keep_freed_memory()  # once per process; data loader workers fork after it and inherit it
+        return trainer
 
 
 def _print_table(metrics: dict[str, float], path: Path, show: bool = True) -> None:

@@ -70,7 +70,7 @@ class HyKeyNet(DenseKeypointNet):
         top_k: default keypoints per image for ``detect``.
         mask_min, mask_max: bounds of the intensity validity mask (SPEC Part B 1.9).
         implementation: ``"fast"`` (Conv3d as batched 2D convs without the taps that only see padding, folded
-            eval batch norms, the coarse head input convolved before upsampling, a faster CPU conv backward,
+            eval batch norms, the two coarser head inputs convolved before upsampling, a faster CPU conv backward,
             descriptors only where sampled on request; see ``spectral_conv``, ``upsampled_conv``, ``cpu_conv``
             and ``descriptor_field``) or ``"plain"`` (the layers as written, nn.Conv3d and all). Same
             parameters and outputs (up to float rounding).
@@ -190,9 +190,14 @@ class HyKeyNet(DenseKeypointNet):
         folded = not self.head_bn.training and self.head_bn.track_running_stats
         if folded:
             weight, bias = fold_batch_norm(weight, bias, self.head_bn)
-        *fine, coarse = features
-        n_fine = sum(f.shape[1] for f in fine)
-        up = [F.interpolate(f, size=size, mode="bilinear", align_corners=True)[..., :rows, :cols] for f in fine]
-        pre = conv3x3(torch.cat(up, dim=1), weight[:, :n_fine].contiguous(memory_format=torch.channels_last), bias)
-        pre = pre + conv3x3_of_upsampled(coarse, weight[:, n_fine:], size, (rows, cols))
+        # the 1/2-resolution map is upsampled and convolved; the coarser two are convolved before upsampling
+        # (``upsampled_conv``: exact, ~10x fewer operations, but not for the 1/2-resolution map)
+        fine, *coarse = features
+        n_fine = fine.shape[1]
+        up = F.interpolate(fine, size=size, mode="bilinear", align_corners=True)[..., :rows, :cols]
+        pre = conv3x3(up, weight[:, :n_fine].contiguous(memory_format=torch.channels_last), bias)
+        first = n_fine
+        for f in coarse:
+            pre = pre + conv3x3_of_upsampled(f, weight[:, first : first + f.shape[1]], size, (rows, cols))
+            first += f.shape[1]
         return F.relu(pre if folded else self.head_bn(pre), inplace=True)

@@ -46,22 +46,38 @@ def kept_taps(bands: int) -> tuple[int, ...]:
     return (1, 2) if bands == 2 else (1,)
 
 
+def _fill_windows(windows: Tensor, x: Tensor, taps: tuple[int, ...]) -> Tensor:
+    """Write the band windows of ``x`` (B, D, ...) into ``windows`` (B, D_out, T, ...) (any strides)."""
+    d, d_out = x.shape[1], windows.shape[1]
+    upper = d // 2  # output bands whose band 2d + 1 exists
+    for slot, tap in enumerate(taps):
+        if tap == 1:
+            windows[:, :, slot] = x[:, 0::2]
+        elif tap == 0:
+            windows[:, 0, slot] = 0
+            windows[:, 1:, slot] = x[:, 1 : 2 * d_out - 2 : 2]
+        else:
+            windows[:, :upper, slot] = x[:, 1::2][:, :upper]
+            windows[:, upper:, slot] = 0
+    return windows
+
+
 def _stack(x: Tensor, taps: tuple[int, ...]) -> Tensor:
     """(B, D, H, W, C) -> (B, D_out, H, W, T, C) windows: one copy of the input."""
     b, d, h, w, c = x.shape
-    d_out = (d - 1) // 2 + 1
-    upper = d // 2  # output bands whose band 2d + 1 exists
-    windows = x.new_empty(b, d_out, h, w, len(taps), c)
-    for slot, tap in enumerate(taps):
-        if tap == 1:
-            windows[:, :, :, :, slot] = x[:, 0::2]
-        elif tap == 0:
-            windows[:, 0, :, :, slot] = 0
-            windows[:, 1:, :, :, slot] = x[:, 1 : 2 * d_out - 2 : 2]
-        else:
-            windows[:, :upper, :, :, slot] = x[:, 1::2][:, :upper]
-            windows[:, upper:, :, :, slot] = 0
+    windows = x.new_empty(b, (d - 1) // 2 + 1, h, w, len(taps), c)
+    _fill_windows(windows.permute(0, 1, 4, 2, 3, 5), x, taps)
     return windows
+
+
+def _stack_nchw(x: Tensor, taps: tuple[int, ...]) -> Tensor:
+    """(B, D, H, W, C) -> (B * D_out, T * C, H, W) contiguous windows, for the contiguous weight-gradient
+    kernel: one transposing copy instead of stacking channels-last and copying again (0.21 s vs 0.41-0.7 s
+    for stage 1 at 160x256, batch 15)."""
+    b, d, h, w, c = x.shape
+    windows = x.new_empty(b, (d - 1) // 2 + 1, len(taps), c, h, w)
+    _fill_windows(windows, x.permute(0, 1, 4, 2, 3), taps)
+    return windows.view(-1, len(taps) * c, h, w)
 
 
 def _unstack_grad(grad: Tensor, taps: tuple[int, ...], bands: int) -> Tensor:
@@ -119,7 +135,7 @@ class _SpectralConv(torch.autograd.Function):
             d_out = grad.shape[0] // b
             step = max(1, _STACK_BYTES // max(d_out * h * w * t * c * x.element_size(), 1))
             chunks = ((grad[i * d_out : (i + step) * d_out],  # stacked again a few images at a time
-                       as_nchw(_stack(x[i : i + step], ctx.taps).view(-1, h, w, t * c))) for i in range(0, b, step))
+                       _stack_nchw(x[i : i + step], ctx.taps)) for i in range(0, b, step))
             grad_w, grad_b = accumulate_weight_grad(chunks, weight, ctx.has_bias)
         return grad_x, grad_w, grad_b, None
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import time
+from collections.abc import Collection
 from typing import Any
 
 import lightning as L
@@ -129,14 +130,23 @@ class HyKeyLitModule(L.LightningModule):
         return self.schedule(self.current_epoch + min(fraction, 1.0))
 
     def compute_losses(self, batch: dict[str, Any], epi_weight: float) -> dict[str, Tensor]:
-        """Every active term's value; the forward pass covers I0, I1 and (when the epipolar term is on) I2."""
-        image0, image1 = batch["image0"], batch["image1"]
-        rows2 = batch["index2"]
-        use_epi = epi_weight > 0 and rows2.numel() > 0 and "image2" in batch
-        views = [image0, image1] + ([batch["image2"]] if use_epi else [])
+        """Every active term's value; one forward pass covers I0, I1 and (when the epipolar term is on) I2."""
+        views = [batch["image0"], batch["image1"]]
+        if self._uses_epi(batch, epi_weight):
+            views.append(batch["image2"])
         # the losses read descriptors at the keypoints only: networks that can skip the dense map do
         sparse = {"sparse_descriptors": True} if _accepts_sparse_descriptors(self.network) else {}
         outputs = _split(self.network(torch.cat(views), **sparse), [v.shape[0] for v in views])
+        return self.losses_from_outputs(batch, outputs, epi_weight)
+
+    @staticmethod
+    def _uses_epi(batch: dict[str, Any], epi_weight: float) -> bool:
+        return epi_weight > 0 and batch["index2"].numel() > 0 and "image2" in batch
+
+    def losses_from_outputs(self, batch: dict[str, Any], outputs: list[dict[str, Any]], epi_weight: float,
+                            terms: Collection[str] | None = None) -> dict[str, Tensor]:
+        """The active terms (or those of ``terms`` among them) from the network outputs of I0, I1 (and I2)."""
+        use_epi = self._uses_epi(batch, epi_weight)
         hp = self.hparams
         n_random = hp.top_k if hp.random_points else 0
         radius = getattr(self.network, "radius", 2)
@@ -145,11 +155,12 @@ class HyKeyLitModule(L.LightningModule):
         kps1 = training_keypoints(outputs[1], hp.top_k, n_random, radius, temperature)
         ctx = LossContext(kps0, kps1, outputs[0]["scores"], outputs[1]["scores"], batch["H_01"], hp.gt_threshold)
         if use_epi:
-            ctx.epi_keypoints0 = kps0.index(rows2.to(image0.device)).only_detected()
+            ctx.epi_keypoints0 = kps0.index(batch["index2"].to(kps0.points.device)).only_detected()
             ctx.keypoints2 = training_keypoints(outputs[2], hp.top_k, 0, radius, temperature)
             ctx.K0, ctx.K2, ctx.R_02, ctx.t_02 = batch["K0"], batch["K2"], batch["R_02"], batch["t_02"]
         weights = {**self.weights, "epi": epi_weight if use_epi else 0.0}
-        return {name: term(ctx) for name, term in self.terms.items() if weights[name] > 0}
+        return {name: term(ctx) for name, term in self.terms.items()
+                if weights[name] > 0 and (terms is None or name in terms)}
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> Tensor | None:
         epi_weight = self.epi_weight()
