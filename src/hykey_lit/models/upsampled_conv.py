@@ -74,6 +74,12 @@ class _Banded:
                 for q, (st, n) in enumerate(zip(self.starts, self.sizes))]
 
 
+def _operands(features: Tensor, weight: Tensor) -> tuple[Tensor, Tensor]:
+    """(B * h * w, C) pixels (a view of channels-last features) and the per-kernel-row mix [dy]: (C, (dx, O))."""
+    c, o = features.shape[1], weight.shape[0]
+    return features.permute(0, 2, 3, 1).reshape(-1, c), weight.permute(2, 1, 3, 0).reshape(3, c, 3 * o)
+
+
 class _ConvOfUpsampled(torch.autograd.Function):
     """Channel mix per kernel row (GEMM); columns: the windows of all blocks gathered and one batched matmul;
     rows (full width, most of the data): per block one batched matmul written straight into its slice of the
@@ -87,8 +93,7 @@ class _ConvOfUpsampled(torch.autograd.Function):
         o = weight.shape[0]
         cols, rows = sum(cols_axis.sizes), sum(rows_axis.sizes)
         blocks, block, k = cols_axis.coef.shape
-        flat = features.permute(0, 2, 3, 1).reshape(-1, c)
-        mix = weight.permute(2, 1, 3, 0).reshape(3, c, 3 * o)  # [dy]: (C, (dx, O))
+        flat, mix = _operands(features, weight)
         coef_w = cols_axis.coef.expand(b * h, -1, -1, -1).reshape(b * h * blocks, block, k)
         t = features.new_empty(b * h, 3, cols, o)  # t[(b, i), dy, x, o]: columns interpolated per kernel row
         for dy in range(3):
@@ -117,13 +122,12 @@ class _ConvOfUpsampled(torch.autograd.Function):
         for out_rows, in_rows, coef in rows_axis.blocks():  # overlapping windows add up
             grad_t[:, in_rows].baddbmm_(coef.T.expand(b, -1, -1), grad[:, out_rows])
         grad_t = grad_t.view(b * h, 3, cols, o)
-        flat = features.permute(0, 2, 3, 1).reshape(-1, c)
-        mix = weight.permute(2, 1, 3, 0).reshape(3, c, 3 * o)
+        flat, mix = _operands(features, weight)
         coef_wt = cols_axis.coef.transpose(1, 2).expand(b * h, -1, -1, -1).reshape(b * h * blocks, k, block)
         need_x, need_w = ctx.needs_input_grad[0], ctx.needs_input_grad[1]
         grad_flat, grad_mixes = None, []
+        padded = grad.new_zeros(b * h, blocks * block, o)  # columns past ``cols`` stay zero
         for dy in range(3):
-            padded = grad.new_zeros(b * h, blocks * block, o)
             padded[:, :cols] = grad_t[:, dy]
             windows = torch.bmm(coef_wt, padded.view(b * h * blocks, block, o)).view(b * h, blocks * k, o)
             grad_g = grad.new_zeros(b * h, 3 * w, o).index_add_(1, cols_axis.index, windows).view(-1, 3 * o)
