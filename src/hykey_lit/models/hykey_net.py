@@ -193,11 +193,9 @@ class HyKeyNet(DenseKeypointNet):
         # the 1/2-resolution map is upsampled and convolved; the coarser two are convolved before upsampling
         # (``upsampled_conv``: exact, ~10x fewer operations, but not for the 1/2-resolution map)
         fine, *coarse = features
-        n_fine = fine.shape[1]
+        weight_fine, *weight_coarse = weight.split([f.shape[1] for f in features], dim=1)
         up = F.interpolate(fine, size=size, mode="bilinear", align_corners=True)[..., :rows, :cols]
-        pre = conv3x3(up, weight[:, :n_fine].contiguous(memory_format=torch.channels_last), bias)
-        first = n_fine
-        for f in coarse:
-            pre = pre + conv3x3_of_upsampled(f, weight[:, first : first + f.shape[1]], size, (rows, cols))
-            first += f.shape[1]
+        pre = conv3x3(up, weight_fine.contiguous(memory_format=torch.channels_last), bias)
+        for f, weight_f in zip(coarse, weight_coarse):
+            pre = pre + conv3x3_of_upsampled(f, weight_f, size, (rows, cols))
         return F.relu(pre if folded else self.head_bn(pre), inplace=True)
