@@ -1,19 +1,28 @@
-"""Freed memory kept for reuse on the CPU: a second large tensor reuses the first one's pages."""
+"""CPU memory settings: freed memory kept for reuse, huge pages for large tensors, malloc's allocated bytes."""
 
 from __future__ import annotations
 
+import os
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from hykey_lit.training.cpu_memory import _glibc, allocated_bytes
 
-# Run in a fresh interpreter: the setting is per process and would otherwise leak into the other tests.
+# Run in fresh interpreters: both settings are per process and would otherwise leak into the other tests.
 PROBE = """
-import resource, sys, torch
+import resource, sys
+if sys.argv[1] == "torch-first":  # torch imported first, as most scripts do: fine while no tensor exists yet
+    import torch
+    import hykey_lit
+else:
+    import hykey_lit
+    import torch
 from hykey_lit.training.cpu_memory import keep_freed_memory
-if sys.argv[1] == "keep":
+if sys.argv[2] == "keep":
     assert keep_freed_memory()
 def faults_of_a_fresh_tensor():
     before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
@@ -22,20 +31,40 @@ def faults_of_a_fresh_tensor():
 faults_of_a_fresh_tensor()
 print(min(faults_of_a_fresh_tensor() for _ in range(3)))
 """
+PAGES = 2**28 // 4096  # 4 KB pages of the 256 MB tensor
 
 needs_glibc = pytest.mark.skipif(_glibc() is None, reason="glibc's malloc only")
 
 
-def _faults(mode: str) -> int:
-    out = subprocess.run([sys.executable, "-c", PROBE, mode], capture_output=True, text=True, check=True)
+def _thp_mode() -> str | None:
+    path = Path("/sys/kernel/mm/transparent_hugepage/enabled")
+    match = re.search(r"\[(\w+)\]", path.read_text()) if path.exists() else None
+    return match.group(1) if match else None
+
+
+def _faults(memory: str, order: str = "hykey-first", huge_pages: str | None = None) -> int:
+    env = dict(os.environ)
+    env.pop("THP_MEM_ALLOC_ENABLE", None)
+    if huge_pages is not None:
+        env["THP_MEM_ALLOC_ENABLE"] = huge_pages
+    out = subprocess.run([sys.executable, "-c", PROBE, order, memory], capture_output=True, text=True, check=True,
+                         env=env)
     return int(out.stdout.split()[-1])
 
 
 @needs_glibc
+@pytest.mark.skipif(_thp_mode() != "madvise", reason="small pages must be the kernel's default")
 def test_kept_memory_is_reused_without_page_faults() -> None:
-    pages = 2**28 // 4096
-    assert _faults("system") > pages // 2  # glibc's default: every 256 MB tensor is faulted in afresh
-    assert _faults("keep") < pages // 20
+    assert _faults("system", huge_pages="0") > PAGES // 2  # glibc's default: faulted in afresh, page by page
+    assert _faults("keep", huge_pages="0") < PAGES // 20
+
+
+@pytest.mark.skipif(_thp_mode() not in ("madvise", "always"), reason="the kernel offers no transparent huge pages")
+def test_importing_hykey_lit_backs_large_tensors_with_huge_pages() -> None:
+    assert _faults("system", "hykey-first") < PAGES // 20  # 2 MB pages: 1/512 of the faults
+    assert _faults("system", "torch-first") < PAGES // 20
+    if _thp_mode() == "madvise":  # the opt-out is honoured (with "always" the kernel uses huge pages anyway)
+        assert _faults("system", "hykey-first", huge_pages="0") > PAGES // 2
 
 
 @needs_glibc

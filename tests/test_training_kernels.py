@@ -7,7 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from hykey_lit import HyKeyNet
-from hykey_lit.models import cpu_conv, sample_descriptors, spectral_conv
+from hykey_lit.models import conv3x3_grads, sample_descriptors, spectral_conv
 from hykey_lit.models.cpu_conv import conv3x3
 from hykey_lit.models.descriptor_field import HeadDescriptorField
 from hykey_lit.models.spectral_conv import kept_taps, spectral_windows
@@ -40,21 +40,49 @@ def test_spectral_windows_equal_padded_band_triplets(bands: int) -> None:
     assert torch.allclose(a, b)
 
 
-def test_conv3x3_matches_conv2d_with_gradients() -> None:
+@pytest.mark.parametrize(("c_in", "c_out"), [(5, 4), (18, 1)])  # (18, 1): the few-output-channel input gradient
+def test_conv3x3_matches_conv2d_with_gradients(c_in: int, c_out: int) -> None:
     torch.manual_seed(0)
-    x = torch.rand(2, 5, 9, 11, dtype=torch.float64).contiguous(memory_format=torch.channels_last)
+    x = torch.rand(2, c_in, 9, 11, dtype=torch.float64).contiguous(memory_format=torch.channels_last)
     x.requires_grad_()
-    weight = torch.randn(4, 5, 3, 3, dtype=torch.float64, requires_grad=True)
-    bias = torch.randn(4, dtype=torch.float64, requires_grad=True)
+    weight = torch.randn(c_out, c_in, 3, 3, dtype=torch.float64, requires_grad=True)
+    bias = torch.randn(c_out, dtype=torch.float64, requires_grad=True)
     ours, ref = conv3x3(x, weight, bias), F.conv2d(x, weight, bias, padding=1)
     assert ours.grad_fn is not None and "Conv3x3" in type(ours.grad_fn).__name__
     assert torch.allclose(ours, ref)
     g = torch.randn_like(ref)
-    for a, b in zip(torch.autograd.grad((ours * g).sum(), (x, weight, bias)),
-                    torch.autograd.grad((ref * g).sum(), (x, weight, bias))):
+    grads = torch.autograd.grad((ours * g).sum(), (x, weight, bias))
+    for a, b in zip(grads, torch.autograd.grad((ref * g).sum(), (x, weight, bias))):
         assert torch.allclose(a, b, atol=1e-10)
+    assert grads[0].is_contiguous(memory_format=torch.channels_last)  # as the input: no reorder where it is summed
     with torch.no_grad():  # inference takes the library kernel directly
         assert torch.allclose(conv3x3(x, weight, bias), ref)
+
+
+@pytest.mark.parametrize(("shape", "block_pixels"), [
+    ((2, 5, 7, 3, 4), 10),  # (N, H, W, C_in, C_out): more output channels, the input is unfolded
+    ((2, 5, 7, 6, 2), 10),  # fewer: the output gradient is unfolded
+    ((3, 4, 4, 3, 5), 1000),  # one block of all images
+    ((1, 1, 1, 2, 3), 4),  # a single pixel: every tap but the centre reads padding
+    ((2, 9, 3, 4, 4), 3),  # one row per block
+    ((4, 2, 6, 5, 3), 13),  # two images per block, the last block short
+])
+def test_blocked_gradients_equal_autograd_of_conv2d(shape: tuple[int, ...], block_pixels: int) -> None:
+    n, h, w, c_in, c_out = shape
+    torch.manual_seed(sum(shape))
+    x = torch.randn(n, c_in, h, w, dtype=torch.float64)
+    weight = torch.randn(c_out, c_in, 3, 3, dtype=torch.float64, requires_grad=True)
+    bias = torch.randn(c_out, dtype=torch.float64, requires_grad=True)
+    x.requires_grad_()
+    g = torch.randn(n, c_out, h, w, dtype=torch.float64)
+    ref_x, ref_w, ref_b = torch.autograd.grad((F.conv2d(x, weight, bias, padding=1) * g).sum(), (x, weight, bias))
+    g_nhwc, x_nhwc = g.permute(0, 2, 3, 1).contiguous(), x.detach().permute(0, 2, 3, 1)
+    grad_w, grad_b = conv3x3_grads.conv3x3_weight_grad(g_nhwc, x_nhwc, c_in, True, block_pixels)
+    assert grad_w.shape == weight.shape
+    assert torch.allclose(grad_w, ref_w, atol=1e-12) and torch.allclose(grad_b, ref_b, atol=1e-12)
+    assert conv3x3_grads.conv3x3_weight_grad(g_nhwc, x_nhwc, c_in, False, block_pixels)[1] is None
+    grad_x = conv3x3_grads.conv3x3_input_grad(g_nhwc, weight.detach(), block_pixels)
+    assert torch.allclose(grad_x.permute(0, 3, 1, 2), ref_x, atol=1e-12)
 
 
 def _points(b: int, n: int, h: int, w: int) -> torch.Tensor:
@@ -111,19 +139,23 @@ def test_plain_implementation_returns_the_dense_map() -> None:
     assert isinstance(out["descriptors"], torch.Tensor) and out["descriptors"].shape == (1, 8, 32, 32)
 
 
-@pytest.mark.parametrize("bands", [2, 5, 8])
-def test_spectral_conv_saving_its_input_equals_stack_then_conv(bands: int, monkeypatch: pytest.MonkeyPatch) -> None:
-    # tiny chunk sizes: the backward stacks and reduces one image at a time
-    monkeypatch.setattr(spectral_conv, "_STACK_BYTES", 1)
-    monkeypatch.setattr(cpu_conv, "_COPY_BYTES", 1)
+@pytest.mark.parametrize(("bands", "channels", "block_pixels"), [
+    (2, 4, 5),  # blocks of one row: every row block of every image
+    (5, 4, 1000),  # blocks of several whole images
+    (8, 4, 20),
+    (8, 1, 20),  # fewer input channels (3 x 1) than output ones: the input windows are the unfolded operand
+])
+def test_spectral_conv_saving_its_input_equals_stack_then_conv(bands: int, channels: int, block_pixels: int,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(conv3x3_grads, "_BLOCK_PIXELS", block_pixels)
     torch.manual_seed(bands)
-    x = torch.rand(3, bands, 6, 7, 4, dtype=torch.float64, requires_grad=True)
+    x = torch.rand(3, bands, 6, 7, channels, dtype=torch.float64, requires_grad=True)
     taps = kept_taps(bands)
-    weight = torch.randn(5, 4 * len(taps), 3, 3, dtype=torch.float64, requires_grad=True)
+    weight = torch.randn(5, channels * len(taps), 3, 3, dtype=torch.float64, requires_grad=True)
     bias = torch.randn(5, dtype=torch.float64, requires_grad=True)
     ours = spectral_conv._SpectralConv.apply(x, weight, bias, taps)
-    ref = F.conv2d(reference_windows(x).view(-1, 6, 7, 3, 4)[..., list(taps), :].flatten(3).permute(0, 3, 1, 2),
-                   weight, bias, padding=1)
+    windows = reference_windows(x).view(-1, 6, 7, 3, channels)[..., list(taps), :].flatten(3)
+    ref = F.conv2d(windows.permute(0, 3, 1, 2), weight, bias, padding=1)
     assert torch.allclose(ours, ref)
     g = torch.randn_like(ref)
     for a, b in zip(torch.autograd.grad((ours * g).sum(), (x, weight, bias)),

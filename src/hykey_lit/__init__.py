@@ -1,6 +1,16 @@
 """hykey_lit: train, evaluate and sweep HyKey, a hyperspectral keypoint detector and descriptor."""
 
-from .models import HyKeyNet
+import os
+
+# Transparent huge pages for PyTorch's CPU tensors of 2 MB and more (PyTorch's documented switch). The CPU
+# training step spends much of its time having the kernel fault in and zero fresh memory for its large
+# tensors; in 2 MB pages that runs at 10.7 GB/s against 4.4 GB/s in 4 KB pages here (1 GB tensors), and the
+# batched step at 272x512 takes 76 s instead of 98 s. PyTorch reads the variable once, at its first CPU
+# allocation, so it is set here, before torch is imported. Opt out with THP_MEM_ALLOC_ENABLE=0; where tensors
+# exist before hykey_lit is imported, set it in the environment instead. See docs/decisions.md.
+os.environ.setdefault("THP_MEM_ALLOC_ENABLE", "1")
+
+from .models import HyKeyNet  # noqa: E402 - after the allocator setting above
 
 __all__ = ["HyKeyNet"]
 __version__ = "0.1.0"

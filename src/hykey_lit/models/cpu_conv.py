@@ -2,22 +2,22 @@
 
 The fast path keeps features channels-last, where oneDNN's forward and input-gradient kernels are fastest.
 Its weight-gradient kernel is not: measured on 2 cores (15 x 96 x 160 x 256 -> 128), the weight gradient
-takes 5.1 s channels-last against 2.2 s on contiguous tensors, and the whole backward 6.6 s against 4.0 s.
-This function keeps the forward and the input gradient (a transposed convolution) channels-last and takes the
-weight and bias gradients from the same library kernel on contiguous copies: 1.5 + 1.5 + 2.2 + 0.4 s (copies).
-The numbers are oneDNN's, not ours; on a GPU (cuDNN) and under autocast the plain ``F.conv2d`` is used.
+takes 5.1 s channels-last against 2.2 s on contiguous tensors (plus the copies). This function keeps the
+forward and the input gradient (a transposed convolution) channels-last and takes the weight and bias
+gradients from ``conv3x3_grads`` on the channels-last tensors in place (the head's 1/2-resolution map,
+15 x 32 x 160 x 256 -> 128: 1.55 s with oneDNN on contiguous copies, 0.74 s), and the input gradient of a
+convolution with few output channels from there too (channels-last, as the input). On a GPU (cuDNN) and under
+autocast the plain ``F.conv2d`` is used.
 """
 
 from __future__ import annotations
-
-from collections.abc import Iterable
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor
 from torch.autograd.function import FunctionCtx, once_differentiable
 
-_COPY_BYTES = 512 * 2**20
+from .conv3x3_grads import conv3x3_input_grad, conv3x3_weight_grad
 
 
 class _Conv3x3(torch.autograd.Function):
@@ -31,34 +31,17 @@ class _Conv3x3(torch.autograd.Function):
     @once_differentiable
     def backward(ctx: FunctionCtx, grad: Tensor) -> tuple[Tensor | None, Tensor | None, Tensor | None]:
         x, weight = ctx.saved_tensors
-        grad_x = F.conv_transpose2d(grad, weight, padding=1) if ctx.needs_input_grad[0] else None
+        grad_nhwc = grad.permute(0, 2, 3, 1).contiguous()
+        grad_x = None
+        if ctx.needs_input_grad[0]:
+            if 9 * weight.shape[0] <= weight.shape[1]:  # few output channels (the score channel)
+                grad_x = conv3x3_input_grad(grad_nhwc, weight).permute(0, 3, 1, 2)
+            else:
+                grad_x = F.conv_transpose2d(grad, weight, padding=1)
         grad_w = grad_b = None
         if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:
-            grad_w, grad_b = conv3x3_weight_grad(grad, x, weight, ctx.has_bias)
+            grad_w, grad_b = conv3x3_weight_grad(grad_nhwc, x.permute(0, 2, 3, 1), x.shape[1], ctx.has_bias)
         return grad_x, grad_w, grad_b
-
-
-def conv3x3_weight_grad(grad: Tensor, x: Tensor, weight: Tensor, has_bias: bool) -> tuple[Tensor, Tensor | None]:
-    """Weight and bias gradients of ``F.conv2d(x, weight, padding=1)`` from the contiguous oneDNN kernel, in
-    chunks of images so that the contiguous copies stay small beside the saved activations."""
-    step = max(1, _COPY_BYTES // max((x[0].numel() + grad[0].numel()) * x.element_size(), 1))
-    chunks = ((grad[i : i + step], x[i : i + step]) for i in range(0, x.shape[0], step))
-    return accumulate_weight_grad(chunks, weight, has_bias)
-
-
-def accumulate_weight_grad(chunks: Iterable[tuple[Tensor, Tensor]], weight: Tensor, has_bias: bool
-                           ) -> tuple[Tensor, Tensor | None]:
-    """Sum of the weight (and bias) gradients over (output gradient, input) chunks of one 3x3 convolution."""
-    weight_c = weight.contiguous()
-    grad_w = grad_b = None
-    for grad, x in chunks:
-        _, gw, gb = torch.ops.aten.convolution_backward(
-            grad.contiguous(), x.contiguous(), weight_c, [weight.shape[0]] if has_bias else None, [1, 1], [1, 1],
-            [1, 1], False, [0, 0], 1, [False, True, has_bias])
-        grad_w = gw if grad_w is None else grad_w + gw
-        if has_bias:
-            grad_b = gb if grad_b is None else grad_b + gb
-    return grad_w, grad_b
 
 
 def uses_cpu_backward(x: Tensor, weight: Tensor) -> bool:

@@ -168,7 +168,9 @@ class HyKeyNet(DenseKeypointNet):
             head = self._fast_head(features, size, h, w)
             if sparse_descriptors:
                 weight, bias = self.out_conv.weight, self.out_conv.bias
-                logits = F.conv2d(head[..., : h + 1, : w + 1], weight[-1:], bias[-1:], padding=1)[..., :h, :w]
+                # the whole map, not its crop + 1: the gradient of a slice is a zero-filled contiguous tensor, and
+                # adding it to the channels-last one of the descriptors took 8.7 s at 272x512 (same values)
+                logits = conv3x3(head, weight[-1:], bias[-1:])[..., :h, :w]
                 field = HeadDescriptorField(head, weight[:-1], bias[:-1], valid)
                 return {"scores": torch.sigmoid(logits) * valid.to(logits.dtype), "descriptors": field,
                         "valid": valid}

@@ -22,9 +22,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 from torch.autograd.function import FunctionCtx, once_differentiable
 
-from .cpu_conv import accumulate_weight_grad, uses_cpu_backward
-
-_STACK_BYTES = 1024 * 2**20
+from .conv3x3_grads import RowSource, conv3x3_weight_grad
+from .cpu_conv import uses_cpu_backward
 
 
 def as_nchw(x: Tensor) -> Tensor:
@@ -70,14 +69,25 @@ def _stack(x: Tensor, taps: tuple[int, ...]) -> Tensor:
     return windows
 
 
-def _stack_nchw(x: Tensor, taps: tuple[int, ...]) -> Tensor:
-    """(B, D, H, W, C) -> (B * D_out, T * C, H, W) contiguous windows, for the contiguous weight-gradient
-    kernel: one transposing copy instead of stacking channels-last and copying again (0.21 s vs 0.41-0.7 s
-    for stage 1 at 160x256, batch 15)."""
-    b, d, h, w, c = x.shape
-    windows = x.new_empty(b, (d - 1) // 2 + 1, len(taps), c, h, w)
-    _fill_windows(windows, x.permute(0, 1, 4, 2, 3), taps)
-    return windows.view(-1, len(taps) * c, h, w)
+def _window_rows(x: Tensor, taps: tuple[int, ...]) -> RowSource:
+    """Rows of the stacked windows of ``x`` (B, D, H, W, C), image n = output band n % D_out of cube
+    n // D_out, built a block at a time for ``conv3x3_weight_grad`` (the whole stack is 1.5x the input)."""
+    d, w, c = x.shape[1], x.shape[3], x.shape[4]
+    d_out = (d - 1) // 2 + 1
+
+    def rows(n0: int, n1: int, r0: int, r1: int) -> Tensor:
+        out = x.new_empty(n1 - n0, r1 - r0, w, len(taps), c)
+        for j, image in enumerate(range(n0, n1)):
+            cube, band_out = divmod(image, d_out)
+            for slot, tap in enumerate(taps):
+                band = 2 * band_out - 1 + tap
+                if 0 <= band < d:
+                    out[j, :, :, slot] = x[cube, band, r0:r1]
+                else:  # the spectral zero padding
+                    out[j, :, :, slot] = 0
+        return out.view(n1 - n0, r1 - r0, w, len(taps) * c)
+
+    return rows
 
 
 def _unstack_grad(grad: Tensor, taps: tuple[int, ...], bands: int) -> Tensor:
@@ -111,7 +121,8 @@ class _SpectralWindows(torch.autograd.Function):
 class _SpectralConv(torch.autograd.Function):
     """Stacking + 3x3 conv in one step that saves its (B, D, H, W, C) input rather than the windows (1.5x its
     size, 3.4 GB at 272x512 batch 6 for stage 1): the input is kept anyway, as the previous ReLU's output, and
-    the backward stacks it again for the weight gradient. CPU training only (``cpu_conv``)."""
+    the backward stacks it again, a block of rows at a time, for the weight gradient (``conv3x3_grads``).
+    CPU training only (``cpu_conv``)."""
 
     @staticmethod
     def forward(ctx: FunctionCtx, x: Tensor, weight: Tensor, bias: Tensor | None, taps: tuple[int, ...]) -> Tensor:
@@ -131,12 +142,8 @@ class _SpectralConv(torch.autograd.Function):
             grad_windows = as_nhwc(F.conv_transpose2d(grad, weight, padding=1))
             grad_x = _unstack_grad(grad_windows.view(b, -1, h, w, t, c), ctx.taps, d)
         grad_w = grad_b = None
-        if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:
-            d_out = grad.shape[0] // b
-            step = max(1, _STACK_BYTES // max(d_out * h * w * t * c * x.element_size(), 1))
-            chunks = ((grad[i * d_out : (i + step) * d_out],  # stacked again a few images at a time
-                       _stack_nchw(x[i : i + step], ctx.taps)) for i in range(0, b, step))
-            grad_w, grad_b = accumulate_weight_grad(chunks, weight, ctx.has_bias)
+        if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:  # the windows stacked again, a block at a time
+            grad_w, grad_b = conv3x3_weight_grad(as_nhwc(grad), _window_rows(x, ctx.taps), t * c, ctx.has_bias)
         return grad_x, grad_w, grad_b, None
 
 
