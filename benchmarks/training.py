@@ -9,7 +9,9 @@ forward per image (I0, I1 and I2 once each, batch 1), and the same loss terms ev
 of the fast network over all views, descriptors computed only at the sampled points (``HeadDescriptorField``).
 
 On the CPU much of the batched step is the kernel zeroing fresh pages for its large tensors: glibc maps
-each one afresh. ``--keep-freed-memory`` runs both steps with freed memory kept for reuse
+each one afresh. Both steps run with transparent huge pages for them (importing ``hykey_lit`` sets
+``THP_MEM_ALLOC_ENABLE=1``; run with ``THP_MEM_ALLOC_ENABLE=0`` for 4 KB pages), and
+``--keep-freed-memory`` runs both with freed memory kept for reuse
 (``hykey_lit.training.cpu_memory``, as ``fit --keep_freed_memory true``). Peak memory is malloc's allocated
 bytes above the start (the resident set where glibc does not report them).
 """
@@ -17,6 +19,7 @@ bytes above the start (the resident set where glibc does not report them).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -94,6 +97,8 @@ def main() -> None:
         opt_plain.step()
 
     memory = ", freed memory kept for reuse" if kept else ""
+    if device.type == "cpu":
+        memory += f", THP_MEM_ALLOC_ENABLE={os.environ.get('THP_MEM_ALLOC_ENABLE')}"
     print(f"device {device}, {args.height}x{args.width}x16, batch {args.batch}, threads {torch.get_num_threads()}"
           f"{memory}", flush=True)
     ours = measure(batched, device, args.repeats)

@@ -1,6 +1,5 @@
 """Gradients of 3x3 convolutions (padding 1) on the CPU as one matrix product per block of rows.
 
-Weight gradient.
 The weight gradient is, for each of the 9 kernel taps, the output gradient G (pixels x C_out) times the input
 X shifted by that tap (pixels x C_in), summed over all pixels. oneDNN's kernel for it runs at about half the
 rate of its forward on this machine (a quarter on channels-last tensors), and nine per-tap products read
@@ -12,8 +11,8 @@ stage 1's second unit (96 -> 32 channels, the largest): 4.4 s (stacked windows, 
 -> 2.4 s; the head's 1/2-resolution map (32 -> 128) 1.55 -> 0.74 s, the score channel (128 -> 1) 0.32 -> 0.11 s;
 see ``benchmarks/training.py`` for the whole step.
 
-Input gradient of a convolution with few output channels (the score channel, 128 -> 1): the unfolded output
-gradient times the flipped kernel, (pixels x 9 C_out) @ (9 C_out x C_in), written channels-last in place.
+The input gradient of a convolution with few output channels (the score channel, 128 -> 1) is the unfolded
+output gradient times the flipped kernel, (pixels x 9 C_out) @ (9 C_out x C_in), written channels-last in place.
 oneDNN's transposed convolution of the 1-channel gradient took 0.41 s and returned it contiguous beside the
 channels-last descriptor gradient of the same map, and adding the two then took another 1.0 s.
 """

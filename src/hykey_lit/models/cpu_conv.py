@@ -31,14 +31,13 @@ class _Conv3x3(torch.autograd.Function):
     @once_differentiable
     def backward(ctx: FunctionCtx, grad: Tensor) -> tuple[Tensor | None, Tensor | None, Tensor | None]:
         x, weight = ctx.saved_tensors
-        grad_nhwc = grad.permute(0, 2, 3, 1).contiguous()
-        grad_x = None
+        grad_nhwc = grad.permute(0, 2, 3, 1).contiguous()  # a view when the gradient is channels-last
+        grad_x = grad_w = grad_b = None
         if ctx.needs_input_grad[0]:
             if 9 * weight.shape[0] <= weight.shape[1]:  # few output channels (the score channel)
                 grad_x = conv3x3_input_grad(grad_nhwc, weight).permute(0, 3, 1, 2)
             else:
                 grad_x = F.conv_transpose2d(grad, weight, padding=1)
-        grad_w = grad_b = None
         if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:
             grad_w, grad_b = conv3x3_weight_grad(grad_nhwc, x.permute(0, 2, 3, 1), x.shape[1], ctx.has_bias)
         return grad_x, grad_w, grad_b
