@@ -7,6 +7,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -19,7 +20,7 @@ from optuna.trial import TrialState
 from hykey_lit.sweep import SweepSpecError, enqueue_grid, load_spec, open_study
 from hykey_lit.sweep.__main__ import main as sweep_main
 from hykey_lit.sweep.report import latex_table, markdown_table, table_rows, write_report
-from hykey_lit.sweep.study import cell_of
+from hykey_lit.sweep.study import cell_of, trials_by_state
 from hykey_lit.sweep.trial_config import parse_sets, set_dotted, trial_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -121,6 +122,30 @@ def test_enqueue_is_idempotent(tmp_path: Path, tiny_data: dict) -> None:
     assert len(enqueue_grid(study, spec)) == 4
     assert enqueue_grid(study, spec) == [] and len(study.trials) == 4
     assert open_study(spec).study_name == "grid-tiny"
+
+
+def test_concurrent_workers_never_claim_the_same_queued_trial(tmp_path: Path, tiny_data: dict) -> None:
+    # Each thread opens the study through its own storage (own connections), as separate workers do. Without
+    # BEGIN IMMEDIATE on SQLite, this claims a dozen or more of the 60 trials twice (measured: 14 to 20).
+    spec = load_spec(write_sweep(tmp_path, tiny_data))
+    workers, asks = 4, 15
+    study = open_study(spec)
+    for i in range(workers * asks):
+        study.enqueue_trial({"cell": GRID_2X2[i % 4]["name"], "i": i})
+    studies = [open_study(spec) for _ in range(workers)]
+    start, claimed = threading.Barrier(workers), []
+
+    def claim(worker: optuna.Study) -> None:
+        start.wait()
+        claimed.extend(worker.ask().number for _ in range(asks))
+
+    threads = [threading.Thread(target=claim, args=(s,)) for s in studies]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(claimed) == list(range(workers * asks))  # every queued trial exactly once, none created
+    assert trials_by_state(study) == {"RUNNING": workers * asks}
 
 
 # -- running ----------------------------------------------------------------------------------------------

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import optuna
+import sqlalchemy
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
@@ -31,19 +32,45 @@ def study_name(spec: SweepSpec, scale: str | None) -> str:
     return f"{spec.name}-{scale_label(spec, scale)}"
 
 
+def serialise_sqlite_transactions(engine: sqlalchemy.engine.Engine) -> None:
+    """Make every transaction on a SQLite engine take the database's write lock when it begins.
+
+    Optuna claims a queued trial by reading it ``FOR UPDATE`` and setting it RUNNING only if it is still WAITING.
+    SQLite ignores ``FOR UPDATE``, and Python's sqlite3 opens a transaction only at the first write, so two workers
+    could both read WAITING and both run the same trial (one then fails with "Cannot tell a COMPLETE trial").
+    ``BEGIN IMMEDIATE`` turns that read-check-write into one locked step; the others wait (``timeout``) for it.
+    This is SQLAlchemy's documented pysqlite recipe (driver transactions off, SQLAlchemy emits BEGIN).
+    """
+
+    @sqlalchemy.event.listens_for(engine, "connect")
+    def _driver_transactions_off(dbapi_connection: Any, _record: Any) -> None:
+        dbapi_connection.isolation_level = None
+
+    @sqlalchemy.event.listens_for(engine, "begin")
+    def _begin_immediate(connection: sqlalchemy.engine.Connection) -> None:
+        connection.exec_driver_sql("BEGIN IMMEDIATE")
+
+    engine.dispose()  # connections opened before the listeners (schema set-up) leave the pool
+
+
 def make_storage(spec: SweepSpec, url: str | None = None) -> RDBStorage:
     url = url or spec.storage
     engine_kwargs: dict[str, Any] = {}
-    if url.startswith("sqlite:///"):
+    sqlite = url.startswith("sqlite:///")
+    if sqlite:
         path = Path(url[len("sqlite:///"):])
         path.parent.mkdir(parents=True, exist_ok=True)
         # several local workers write to one file: wait for the lock instead of failing at once
         engine_kwargs["connect_args"] = {"timeout": 120}
     else:
-        engine_kwargs["pool_pre_ping"] = True  # a database server may drop idle connections during long trials
-    return RDBStorage(url, engine_kwargs=engine_kwargs, heartbeat_interval=spec.heartbeat_interval,
-                      grace_period=spec.grace_period,
-                      heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=spec.max_retry))
+        # a database server may drop idle connections during long trials; its FOR UPDATE locks claimed trials
+        engine_kwargs["pool_pre_ping"] = True
+    storage = RDBStorage(url, engine_kwargs=engine_kwargs, heartbeat_interval=spec.heartbeat_interval,
+                         grace_period=spec.grace_period,
+                         heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=spec.max_retry))
+    if sqlite:
+        serialise_sqlite_transactions(storage.engine)
+    return storage
 
 
 def _pruner(spec: SweepSpec) -> optuna.pruners.BasePruner:
