@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import torch
 
-from hykey_lit.training.cpu_memory import allocated_bytes
+from hykey_lit.cpu_backend.cpu_memory import allocated_bytes
 
 
 def _rss_bytes() -> int:

@@ -12,7 +12,7 @@ On the CPU much of the batched step is the kernel zeroing fresh pages for its la
 each one afresh. Both steps run with transparent huge pages for them (importing ``hykey_lit`` sets
 ``THP_MEM_ALLOC_ENABLE=1``; run with ``THP_MEM_ALLOC_ENABLE=0`` for 4 KB pages), and
 ``--keep-freed-memory`` runs both with freed memory kept for reuse
-(``hykey_lit.training.cpu_memory``, as ``fit --keep_freed_memory true``). Peak memory is malloc's allocated
+(``hykey_lit.cpu_backend.cpu_memory``, as ``fit --keep_freed_memory true``). Peak memory is malloc's allocated
 bytes above the start (the resident set where glibc does not report them).
 """
 
@@ -30,8 +30,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _fake_data import training_batch
 from _measure import measure, print_table
 from hykey_lit import HyKeyNet
+from hykey_lit.cpu_backend.cpu_memory import keep_freed_memory
 from hykey_lit.training import HyKeyLitModule
-from hykey_lit.training.cpu_memory import keep_freed_memory
 
 WEIGHTS = {"pk": 0.5, "rp": 1.0, "rel": 1.0, "desc": 5.0, "epi": 0.25}
 

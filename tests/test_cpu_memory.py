@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from hykey_lit.training.cpu_memory import _glibc, allocated_bytes
+from hykey_lit.cpu_backend.cpu_memory import _glibc, allocated_bytes
 
 # Run in fresh interpreters: both settings are per process and would otherwise leak into the other tests.
 PROBE = """
@@ -21,7 +21,7 @@ if sys.argv[1] == "torch-first":  # torch imported first, as most scripts do: fi
 else:
     import hykey_lit
     import torch
-from hykey_lit.training.cpu_memory import keep_freed_memory
+from hykey_lit.cpu_backend.cpu_memory import keep_freed_memory
 if sys.argv[2] == "keep":
     assert keep_freed_memory()
 def faults_of_a_fresh_tensor():

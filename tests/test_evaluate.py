@@ -114,3 +114,22 @@ def test_rgb_baseline_uses_the_registered_rgb_frames(tiny_data: dict, tmp_path: 
     scene = open_scene(sorted(Path(tiny_data["robotic"]).glob("K3_*"))[0])
     sample = PairDataset([scene], "robotic", True, augment_strength=0.0, partner_offset=3, with_rgb=True)[(0, 0)]
     assert sample["rgb0"].shape == (3, 48, 64) and sample["rgb2"].shape == (3, 48, 64)
+
+
+def test_compare_on_data_without_real_pairs_invents_no_pose_numbers(tiny_data: dict, tmp_path: Path) -> None:
+    out = evaluate_main(["--compare", "sift", "orb", "--data", str(tiny_data["invivo"]), "--step", "3",
+                         "--top-k", "128", "--out", str(tmp_path / "eval"), "--no-figures"])
+    assert set(out) == {"sift", "orb"}
+    assert not any(k.startswith("pose/") for r in out.values() for k in r["overall"])
+    summary = json.loads((tmp_path / "eval" / "sift" / "summary.json").read_text())
+    assert not any(k.startswith("pose/") for k in summary["overall"])
+    rows = [line.split("|")[1:-1] for line in (tmp_path / "eval" / "compare.md").read_text().splitlines()[2:]]
+    assert len(rows) == 2
+    for row in rows:
+        assert [c.strip() for c in row[-3:]] == ["–", "–", "–"]  # mAA@5/10/20: no pairs, no number, no bold
+
+
+def test_table_shows_missing_and_nan_as_dashes_and_never_bold() -> None:
+    rows = {"a": {"planar/rep_auc": 50.0, "pose/maa@10": float("nan")}, "b": {"planar/rep_auc": 70.0}}
+    text = format_table(rows)
+    assert "**70.00**" in text and "**–**" not in text and "0.00" not in text.replace("50.00", "").replace("70.00", "")

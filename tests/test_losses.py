@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 import torch.nn.functional as F
 
@@ -148,3 +149,73 @@ def test_planar_correspondences_threshold() -> None:
     corr = planar_correspondences(p0, torch.ones(1, 2, dtype=torch.bool), p1, torch.ones(1, 2, dtype=torch.bool),
                                   hom, (H, W), threshold=5.0)
     assert corr.matches[0].tolist() == [[True, False], [False, False]]
+
+
+def test_reliability_does_not_move_keypoints() -> None:
+    """SPEC Part B 5.2: the other view's score map is read at detached warped positions. Two keypoints, H a 5 px
+    shift in x, S0 constant 0.5, S1 a ramp in x: the gradient into the keypoint positions is exactly 0 (it was
+    [[0.0046, 0], [-0.0029, 0]] when the positions were not detached)."""
+    from hykey_lit.models import sample_map
+
+    hom = torch.tensor([[1.0, 0.0, 5.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])[None]
+    s0 = torch.full((1, 1, H, W), 0.5)
+    s1 = torch.linspace(0.1, 0.9, W).view(1, 1, 1, W).expand(1, 1, H, W).clone()
+    p0 = torch.tensor([[[20.0, 20.0], [40.0, 30.0]]], requires_grad=True)
+    p1 = torch.tensor([[[25.5, 20.0], [44.0, 30.5]]], requires_grad=True)
+    d0 = F.normalize(torch.tensor([[[1.0, 0.2], [0.3, 1.0]]]), dim=-1)
+    d1 = F.normalize(torch.tensor([[[1.0, 0.9], [0.1, 1.0]]]), dim=-1)
+
+    def kps(points: torch.Tensor, scores: torch.Tensor, desc: torch.Tensor) -> KeypointSet:
+        ones = torch.ones(1, 2, dtype=torch.bool)
+        return KeypointSet(points, sample_map(scores, points)[..., 0], desc, torch.zeros(1, 2), ones, ones)
+
+    ctx = LossContext(kps(p0, s0, d0), kps(p1, s1, d1), s0, s1, hom)
+    loss = ReliabilityLoss()(ctx)
+    assert loss > 0
+    loss.backward()
+    assert torch.equal(p0.grad, torch.zeros_like(p0)) and torch.equal(p1.grad[..., 1], torch.zeros(1, 2))
+
+
+def test_reliability_partner_is_the_nearest_point_in_the_other_view() -> None:
+    """SPEC Part B 5.2: nn01(i) is the k1 nearest to H k0_i measured in view 1. H = diag(2, 0.5), k0 = (20, 20)
+    -> (40, 10); k1 = (43, 10) is 3 px away in view 1 and (40, 12.5) 2.5 px: the second is the partner, whose
+    descriptor equals k0's, so L_rel = (0 + 1) / 3. The two-view mean distance picks the first: 2 / 3."""
+    hom = torch.tensor([[2.0, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0]])[None]
+    scores = torch.full((1, 1, H, W), 0.8)
+    p0 = torch.tensor([[[20.0, 20.0]]])
+    p1 = torch.tensor([[[43.0, 10.0], [40.0, 12.5]]])
+    e1, e2 = torch.tensor([1.0, 0.0]), torch.tensor([0.0, 1.0])
+    ctx = LossContext(keypoint_set(p0, e1.view(1, 1, 2)), keypoint_set(p1, torch.stack([e2, e1]).view(1, 2, 2)),
+                      scores, scores.clone(), hom)
+    assert ctx.planar.nn01.tolist() == [[1]] and ctx.planar.nn10.tolist() == [[0, 0]]
+    assert ReliabilityLoss()(ctx).item() == pytest.approx(1 / 3, abs=1e-4)
+
+
+def test_epipolar_keypoints_of_i0_are_not_suppressed_by_random_points() -> None:
+    """SPEC Part B 5.3 runs DKD on I0 without random points for the epipolar term: a random point of higher score
+    next to a detection suppresses it in the planar set, not in the epipolar one."""
+    points = torch.tensor([[[10.0, 10.0], [30.0, 30.0], [11.0, 10.0]]])  # two detections, then one random point
+    scores = torch.tensor([[0.5, 0.6, 0.9]])
+    candidate = torch.ones(1, 3, dtype=torch.bool)
+    valid = local_nms(points, scores, candidate)
+    assert valid.tolist() == [[False, True, True]]
+    kps = KeypointSet(points, scores, F.normalize(torch.randn(1, 3, 4), dim=-1), torch.zeros(1, 3),
+                      torch.tensor([[True, True, False]]), valid, candidate=candidate)
+    assert kps.only_detected().valid.tolist() == [[True, True]]
+
+
+def test_training_keypoints_keep_the_detections_that_random_points_suppressed() -> None:
+    from hykey_lit.losses import training_keypoints
+
+    g = torch.Generator().manual_seed(3)
+    scores = torch.rand(2, 1, 96, 128, generator=g)
+    outputs = {"scores": scores, "descriptors": F.normalize(torch.randn(2, 8, 96, 128, generator=g), dim=1),
+               "valid": torch.ones(2, 1, 96, 128, dtype=torch.bool)}
+    kps = training_keypoints(outputs, 150, 150, generator=g)
+    detections = kps.only_detected()
+    planar_part = kps.valid[:, :150]
+    assert detections.points.shape[1] == 150
+    # among the detections alone, the NMS result is recomputed; it keeps every detection the planar set kept
+    assert (detections.valid | ~planar_part).all()
+    alone = local_nms(detections.points, detections.scores, kps.candidate[:, :150])
+    assert torch.equal(detections.valid, alone) and int((detections.valid & ~planar_part).sum()) > 0

@@ -7,13 +7,15 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+from hykey_lit.geometry import warp_points
 from hykey_lit.metrics import (
     PlanarMetrics,
     PoseMetrics,
+    error_auc,
     mutual_nearest_matches,
     pair_pose_error,
     planar_pair_metrics,
-    pose_auc,
+    pose_auc_1deg,
     threshold_auc,
 )
 
@@ -57,8 +59,101 @@ def test_mutual_nearest_matches() -> None:
 def test_auc_definitions() -> None:
     assert threshold_auc([1, 1, 1, 1, 1], [1, 3, 5, 10, 20]) == pytest.approx(100)
     assert threshold_auc([0, 1], [1, 3]) == pytest.approx(50)
-    assert pose_auc([0.0] * 4, 10) == pytest.approx(100)
-    assert pose_auc([180.0], 10) == 0
+    assert pose_auc_1deg([0.0] * 4, 10) == pytest.approx(100)
+    assert pose_auc_1deg([180.0], 10) == 0 and error_auc([180.0], 10) == 0
+
+
+def test_pose_aucs_on_hand_computed_cases() -> None:
+    # errors all at 2 deg (n = 4), AUC@5. Literature: curve (0, 0) -> (2, 1/4), vertical to (2, 1), flat to 5:
+    # (0.25 + 3) / 5. Reference: success 0, 0, 1, 1, 1, 1 at 0..5 deg: (0.5 + 3) / 5.
+    assert error_auc([2.0] * 4, 5) == pytest.approx(65.0)
+    assert pose_auc_1deg([2.0] * 4, 5) == pytest.approx(70.0)
+    # uniform errors 1, 2, ..., 30 deg, AUC@10: the line k/30 up to 9 deg then flat (an error equal to tau is not
+    # below it): (9 * 9/30 / 2 + 9/30) / 10; the reference samples the same line at 0..10: 10 * 10/30 / 2 / 10
+    uniform = np.arange(1.0, 31.0)
+    assert error_auc(uniform, 10) == pytest.approx(16.5)
+    assert pose_auc_1deg(uniform, 10) == pytest.approx(100 / 6)
+    # ties at 1 and 3 deg, AUC@5: (0, 0) -> (1, .25) | (1, .5) -> (3, .75) | (3, 1) -> (5, 1): .125 + 1.25 + 2
+    assert error_auc([3.0, 1.0, 3.0, 1.0], 5) == pytest.approx(67.5)
+    assert pose_auc_1deg([3.0, 1.0, 3.0, 1.0], 5) == pytest.approx(70.0)
+    # an accurate method: the reference's AUC@5 is capped at 90%, the literature's is not
+    assert pose_auc_1deg([0.1] * 10, 5) == pytest.approx(90.0)
+    assert error_auc([0.1] * 10, 5) == pytest.approx(100 * (0.1 / 10 / 2 + 4.9) / 5)
+    # failures (inf, 180) never count; no errors at all is no number
+    assert error_auc([np.inf, 2.0], 5) == pytest.approx(100 * (0.5 + 1.5) / 5)
+    assert np.isnan(error_auc([], 5)) and np.isnan(pose_auc_1deg([], 5))
+
+
+def test_pose_metrics_report_both_aucs_and_no_numbers_without_pairs() -> None:
+    metric = PoseMetrics()
+    metric.update([2.0] * 4)
+    out = metric.compute()
+    assert float(out["auc_exact@5"]) == pytest.approx(65.0) and float(out["auc_1deg@5"]) == pytest.approx(70.0)
+    assert "auc@5" not in out
+    with pytest.warns(UserWarning, match="before the ``update``"):
+        empty = PoseMetrics().compute()
+    assert float(empty["pairs"]) == 0 and all(np.isnan(float(empty[k])) for k in ("maa@10", "auc_exact@10"))
+
+
+def _homography() -> torch.Tensor:
+    return torch.tensor([[0.95, -0.12, 24.0], [0.1, 1.05, -4.0], [2e-4, -1e-4, 1.0]])
+
+
+def test_planar_metrics_under_a_real_homography() -> None:
+    """Every other planar test used the identity: here H moves points, so warping with H^-1 instead of H, or
+    scaling the thresholds, changes the answer."""
+    hom = _homography()
+    kp0 = grid_points(10)
+    kp1 = warp_points(kp0[None].double(), hom[None].double())[0].float()
+    desc = F.normalize(torch.randn(len(kp0), 16, generator=torch.Generator().manual_seed(1)), dim=1)
+    inside = ((kp1[:, 0] >= 0) & (kp1[:, 0] <= SIZE[1] - 1) & (kp1[:, 1] >= 0) & (kp1[:, 1] <= SIZE[0] - 1))
+    assert 40 < int(inside.sum()) < len(kp0)  # some points leave the image: covisibility matters
+    kp1, desc1 = kp1[inside], desc[inside]
+    out = planar_pair_metrics(kp0, desc, kp1, desc1, hom, SIZE)
+    assert np.allclose(out["rep"], 1) and np.allclose(out["ms"], 1) and np.allclose(out["mma"], 1)
+    assert np.allclose(out["mha"], 1) and out["corner_error"][0] < 0.05
+    # 4 px off in view 1: wrong at 1 and 3 px, right at 5 px and beyond (a threshold scaled by 1.5 says 3 px)
+    moved = planar_pair_metrics(kp0, desc, kp1 + torch.tensor([4.0, 0.0]), desc1, hom, SIZE)
+    assert (moved["mma"] > 0).tolist() == [False, False, True, True, True]
+    assert (moved["rep"] > 0).tolist() == [False, False, True, True, True]
+    inverse = planar_pair_metrics(kp0, desc, warp_points(kp0[None], torch.linalg.inv(hom)[None])[0], desc, hom,
+                                  SIZE)
+    assert inverse["mma"][1] < 0.1  # the partner under H^-1 is not a correct match under H
+
+
+def test_corner_error_auc() -> None:
+    hom = _homography()
+    kp0 = grid_points(10)
+    kp1 = warp_points(kp0[None].double(), hom[None].double())[0].float()
+    desc = F.normalize(torch.randn(len(kp0), 16, generator=torch.Generator().manual_seed(1)), dim=1)
+    metric = PlanarMetrics()
+    metric.update(kp0, desc, kp1, desc, hom, SIZE)  # exact: corner error ~0
+    metric.update(kp0, desc, kp1[torch.randperm(len(kp1), generator=torch.Generator().manual_seed(2))], desc, hom,
+                  SIZE)  # scrambled points: no homography near the truth
+    out = metric.compute()
+    # one pair at ~0 px and one far off: the literature AUC of [~0, large] is ~50% at every threshold
+    for t in (1, 3, 5):
+        assert float(out[f"h_auc@{t}"]) == pytest.approx(50.0, abs=2.0)
+
+
+def test_planar_metric_compute_follows_every_update_and_reset() -> None:
+    """update_pair, compute, update_pair, compute: the second compute sees both pairs (no stale cache)."""
+    import warnings
+
+    kp = grid_points()
+    desc = F.normalize(torch.randn(len(kp), 16), dim=1)
+    good = planar_pair_metrics(kp, desc, kp, desc, torch.eye(3), SIZE)
+    bad = planar_pair_metrics(kp, desc, kp + torch.tensor([30.0, 0.0]), desc, torch.eye(3), SIZE)
+    metric = PlanarMetrics()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # torchmetrics warns "compute called before update" on the bypass
+        metric.update_pair(good)
+        assert float(metric.compute()["mma@3"]) == 1.0
+        metric.update_pair(bad)
+        assert float(metric.compute()["mma@3"]) == 0.5 and float(metric.compute()["pairs"]) == 2
+        metric.reset()
+        metric.update_pair(bad)
+        assert float(metric.compute()["mma@3"]) == 0.0 and float(metric.compute()["pairs"]) == 1
 
 
 def noise_free_pair(seed: int = 0) -> tuple:

@@ -1,4 +1,4 @@
-"""HyKeyNet: the paper's layers, shapes, masking, and the fast path equal to the plain one."""
+"""HyKeyNet: the paper's layers, shapes, masking, and every implementation equal to the plain layers."""
 
 from __future__ import annotations
 
@@ -50,43 +50,60 @@ def test_intensity_mask_bounds_are_inclusive() -> None:
     assert intensity_mask(x).view(-1).tolist() == [False, True, True, True, False]
 
 
-def test_fast_path_equals_plain_in_eval() -> None:
+def _outputs(net: HyKeyNet, implementation: str, x: torch.Tensor) -> dict[str, torch.Tensor]:
+    net.implementation = implementation
+    return net(x)
+
+
+@pytest.mark.parametrize("implementation", ["auto", "cpu"])
+def test_every_implementation_equals_plain_in_eval(implementation: str) -> None:
     net = HyKeyNet().eval()
     x = torch.rand(1, 16, 100, 130)
     with torch.no_grad():
-        fast = net(x)
-        net.implementation = "plain"
-        plain = net(x)
-    assert (fast["scores"] - plain["scores"]).abs().max() < 1e-4
-    assert (fast["descriptors"] - plain["descriptors"]).abs().max() < 1e-4
+        plain, other = _outputs(net, "plain", x), _outputs(net, implementation, x)
+    assert (other["scores"] - plain["scores"]).abs().max() < 1e-4
+    assert (other["descriptors"] - plain["descriptors"]).abs().max() < 1e-4
 
 
-def test_fast_path_equals_plain_in_training_float64() -> None:
-    # Batch statistics amplify float32 rounding at initialisation; in float64 the two paths are one function.
+@pytest.mark.parametrize("implementation", ["auto", "cpu"])
+def test_every_implementation_equals_plain_in_training_float64(implementation: str) -> None:
+    # Batch statistics amplify float32 rounding at initialisation; in float64 the paths are one function.
     torch.manual_seed(1)
-    fast_net = HyKeyNet(channels=(8, 16, 32), dim=16).double().train()
+    net = HyKeyNet(channels=(8, 16, 32), dim=16, implementation=implementation).double().train()
     plain_net = HyKeyNet(channels=(8, 16, 32), dim=16, implementation="plain").double().train()
-    plain_net.load_state_dict(fast_net.state_dict())
+    plain_net.load_state_dict(net.state_dict())
     x = torch.rand(2, 16, 70, 90, dtype=torch.float64)
-    fast, plain = fast_net(x), plain_net(x)
-    assert (fast["scores"] - plain["scores"]).abs().max() < 1e-9
-    fast["scores"].sum().backward()
-    plain["scores"].sum().backward()
-    for (name, a), b in zip(fast_net.named_parameters(), plain_net.parameters()):
+    out, plain = net(x), plain_net(x)
+    assert (out["scores"] - plain["scores"]).abs().max() < 1e-9
+    (out["scores"].sum() + out["descriptors"][:, :3].sum()).backward()
+    (plain["scores"].sum() + plain["descriptors"][:, :3].sum()).backward()
+    for (name, a), b in zip(net.named_parameters(), plain_net.parameters()):
         assert torch.allclose(a.grad, b.grad, rtol=1e-6, atol=1e-9), name
     # the running statistics move identically too
-    for (name, a), b in zip(fast_net.named_buffers(), plain_net.buffers()):
+    for (name, a), b in zip(net.named_buffers(), plain_net.buffers()):
         assert torch.allclose(a.double(), b.double()), name
+
+
+def test_former_fast_name_is_the_cpu_kernels_with_a_warning() -> None:
+    with pytest.warns(DeprecationWarning, match='"cpu"'):
+        net = HyKeyNet(channels=(4, 8, 8), dim=8, implementation="fast")
+    assert net.implementation == "cpu" and net.uses_cpu_kernels(torch.zeros(1))
+    with pytest.raises(ValueError, match="implementation must be one of"):
+        HyKeyNet(implementation="cudnn")
+    auto = HyKeyNet(channels=(4, 8, 8), dim=8)
+    assert auto.implementation == "auto" and auto.uses_cpu_kernels(torch.zeros(1))
+    assert not auto.uses_cpu_kernels(torch.zeros(1, device="meta"))  # any other device: the plain layers
 
 
 @pytest.mark.parametrize("bands", [1, 3, 8])
 def test_other_band_counts(bands: int) -> None:
     net = HyKeyNet(bands=bands, channels=(4, 8, 8), dim=8).eval()
+    x = torch.rand(1, bands, 40, 48)
     with torch.no_grad():
-        out = net(torch.rand(1, bands, 40, 48))
-        net.implementation = "plain"
-        plain = net(torch.rand(1, bands, 40, 48))
-    assert out["scores"].shape == (1, 1, 40, 48) and plain["scores"].shape == (1, 1, 40, 48)
+        cpu, plain = _outputs(net, "cpu", x), _outputs(net, "plain", x)
+    assert cpu["scores"].shape == (1, 1, 40, 48)
+    assert (cpu["scores"] - plain["scores"]).abs().max() < 1e-5
+    assert (cpu["descriptors"] - plain["descriptors"]).abs().max() < 1e-5
 
 
 @pytest.mark.parametrize("shape", [(16, 32, 32), (1, 8, 32, 32), (1, 16, 32, 32, 1), (1, 16, 0, 32)])
@@ -96,14 +113,48 @@ def test_wrong_input_shape_is_a_clear_error(shape: tuple[int, ...]) -> None:
         net(torch.rand(*shape))
 
 
-def test_deterministic_with_seed() -> None:
-    def build_and_run() -> torch.Tensor:
-        torch.manual_seed(123)
-        net = HyKeyNet(channels=(8, 16, 32), dim=16).eval()
-        with torch.no_grad():
-            return net(torch.rand(1, 16, 48, 64))["scores"]
+def test_seed_fixes_the_initialisation() -> None:
+    def build(seed: int) -> torch.Tensor:
+        torch.manual_seed(seed)
+        return torch.cat([p.detach().flatten() for p in HyKeyNet(channels=(8, 16, 32), dim=16).parameters()])
 
-    assert torch.equal(build_and_run(), build_and_run())
+    assert torch.equal(build(123), build(123)) and not torch.equal(build(123), build(124))
+
+
+def test_plain_path_compiles_without_graph_breaks() -> None:
+    """The path that runs on CUDA (the plain layers) is one graph for torch.compile (checked on CPU tensors)."""
+    import torch._dynamo
+
+    net = HyKeyNet(channels=(4, 8, 8), dim=8, implementation="plain").eval()
+    torch._dynamo.reset()
+    explanation = torch._dynamo.explain(net)(torch.rand(1, 16, 64, 96))
+    assert explanation.graph_break_count == 0 and explanation.graph_count == 1, explanation.break_reasons
+
+
+def test_sync_batchnorm_conversion_reaches_every_batch_norm(monkeypatch: pytest.MonkeyPatch) -> None:
+    """After SyncBatchNorm.convert_sync_batchnorm (Lightning's sync_batchnorm) every one of the 7 batch norms runs
+    in a training forward, on both paths. (PyTorch's SyncBatchNorm runs on GPUs only: here its forward is that
+    of a local batch norm, with a call counter.)"""
+    from torch.nn.modules.batchnorm import _BatchNorm
+
+    calls: list[str] = []
+
+    def local_forward(self: torch.nn.SyncBatchNorm, x: torch.Tensor) -> torch.Tensor:
+        calls.append(self.name)
+        return _BatchNorm.forward(self, x)
+
+    monkeypatch.setattr(torch.nn.SyncBatchNorm, "_check_input_dim", lambda self, x: None)
+    monkeypatch.setattr(torch.nn.SyncBatchNorm, "forward", local_forward)
+    for implementation in ("plain", "cpu"):
+        net = torch.nn.SyncBatchNorm.convert_sync_batchnorm(HyKeyNet(channels=(4, 8, 8), dim=8,
+                                                                      implementation=implementation)).train()
+        names = [n for n, m in net.named_modules() if isinstance(m, torch.nn.SyncBatchNorm)]
+        for n, m in net.named_modules():
+            m.name = n
+        assert len(names) == 7
+        calls.clear()
+        net(torch.rand(2, 16, 32, 32))
+        assert sorted(calls) == sorted(names), implementation
 
 
 def test_detect_interface() -> None:

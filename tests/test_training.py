@@ -9,9 +9,9 @@ import pytest
 import torch
 
 from hykey_lit import HyKeyNet
+from hykey_lit.cpu_backend.descriptor_field import HeadDescriptorField
 from hykey_lit.data import HyKeyDataModule
 from hykey_lit.fit import main as fit_main
-from hykey_lit.models.descriptor_field import HeadDescriptorField
 from hykey_lit.training import HyKeyLitModule
 from hykey_lit.training import module as module_code
 

@@ -7,10 +7,11 @@ import torch
 import torch.nn.functional as F
 
 from hykey_lit import HyKeyNet
-from hykey_lit.models import conv3x3_grads, sample_descriptors, spectral_conv
-from hykey_lit.models.cpu_conv import conv3x3
-from hykey_lit.models.descriptor_field import HeadDescriptorField
-from hykey_lit.models.spectral_conv import kept_taps, spectral_windows
+from hykey_lit.cpu_backend import conv3x3_grads, spectral_conv
+from hykey_lit.cpu_backend.cpu_conv import conv3x3
+from hykey_lit.cpu_backend.descriptor_field import HeadDescriptorField
+from hykey_lit.cpu_backend.spectral_conv import kept_taps, spectral_windows
+from hykey_lit.models import sample_descriptors
 
 
 def reference_windows(x: torch.Tensor) -> torch.Tensor:
@@ -171,7 +172,7 @@ def test_spectral_conv_saving_its_input_equals_stack_then_conv(bands: int, chann
 ])
 def test_conv_of_upsampled_equals_conv_of_the_upsampled_map(low: tuple[int, int], full: tuple[int, int],
                                                              keep: tuple[int, int], block: int) -> None:
-    from hykey_lit.models.upsampled_conv import conv3x3_of_upsampled
+    from hykey_lit.cpu_backend.upsampled_conv import conv3x3_of_upsampled
 
     torch.manual_seed(sum(low))
     f = torch.rand(2, 3, *low, dtype=torch.float64, requires_grad=True)

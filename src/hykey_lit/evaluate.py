@@ -15,6 +15,7 @@ three match; ``--overwrite`` recomputes them.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 from typing import Any
 
@@ -26,9 +27,11 @@ TABLE_COLUMNS = [("planar/rep_auc", "Rep AUC"), ("planar/ms_auc", "MS AUC"), ("p
 
 
 def _value(metrics: dict[str, float], key: str) -> float | None:
-    if key not in metrics:
+    """The table's number in %, or None where the metric has no pairs (shown as "–", never ranked)."""
+    value = metrics.get(key)
+    if value is None or not math.isfinite(value):
         return None
-    return metrics[key] * (100 if key.startswith("pose/maa") else 1)
+    return value * (100 if key.startswith("pose/maa") else 1)
 
 
 def format_table(rows: dict[str, dict[str, float]], markdown: bool = True) -> str:

@@ -27,9 +27,9 @@ from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, Mode
 from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import CSVLogger, WandbLogger
 
+from .cpu_backend.cpu_memory import keep_freed_memory
 from .data import HyKeyDataModule
 from .training import HyKeyLitModule
-from .training.cpu_memory import keep_freed_memory
 
 
 def packaged_config(name: str) -> str:

@@ -17,11 +17,10 @@ from typing import Any
 
 import numpy as np
 import torch
-from kornia.geometry.epipolar import sampson_epipolar_distance
 
-from .data import PairDataset, open_scene, warp_points
+from .data import PairDataset, open_scene
 from .evaluation import make_detector
-from .geometry import fundamental_from_pose
+from .geometry import fundamental_from_pose, sampson_distance, warp_points
 from .viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 
 
@@ -43,8 +42,8 @@ def infer_pair(detector: Any, scene_dir: str | Path, index: int, pair: str = "pl
     counts = f"{len(p0['keypoints'])}/{len(p1['keypoints'])} keypoints, {len(m)} matches"
     if real:
         f = fundamental_from_pose(*(sample[k].double() for k in ("K0", "K2", "R_02", "t_02")))
-        errors = sampson_epipolar_distance(torch.from_numpy(a)[None], torch.from_numpy(b)[None], f[None],
-                                           squared=False)[0].numpy() if len(m) else np.zeros(0)
+        errors = sampson_distance(torch.from_numpy(a)[None], torch.from_numpy(b)[None], f[None])[0].numpy() \
+            if len(m) else np.zeros(0)
         median = float(np.median(errors)) if len(m) else float("nan")
         title = f"{name}: {counts}, median Sampson {median:.2f} px (real motion, frames {sample['frame0']}" \
                 f"-{sample['frame2']})"

@@ -1,4 +1,4 @@
-"""Random homographies, SuperPoint-style (SPEC Part B 2.1), and batched warps with kornia."""
+"""Random homographies, SuperPoint-style (SPEC Part B 2.1). The warps themselves live in ``hykey_lit.geometry``."""
 
 from __future__ import annotations
 
@@ -7,10 +7,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from kornia.geometry.linalg import transform_points
-from kornia.geometry.transform import get_perspective_transform, warp_perspective
+from kornia.geometry.transform import get_perspective_transform
 
+from ..geometry import warp_images, warp_points
 from .randomness import truncated_normal
+
+__all__ = ["WARP_PRESETS", "WarpPreset", "sample_homography", "warp_images", "warp_points"]
 
 
 @dataclass(frozen=True)
@@ -101,26 +103,3 @@ def _sample_once(height: int, width: int, rng: np.random.Generator, p: WarpPrese
     if np.any(np.abs(grid @ h[2]) < 1e-6):
         return None
     return h / h[2, 2]
-
-
-def warp_images(images: torch.Tensor, homographies: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Warp a batch by homographies: out(H x) = in(x), bilinear, zero outside.
-
-    Args:
-        images: (B, C, H, W).
-        homographies: (B, 3, 3) source -> warped pixel maps.
-
-    Returns:
-        warped (B, C, H, W) and inside (B, 1, H, W) bool: pixels whose source lies inside the image.
-    """
-    b, _, h, w = images.shape
-    hom = homographies.to(images.dtype)
-    warped = warp_perspective(images, hom, (h, w), mode="bilinear", padding_mode="zeros", align_corners=True)
-    ones = torch.ones(b, 1, h, w, dtype=images.dtype, device=images.device)
-    inside = warp_perspective(ones, hom, (h, w), mode="bilinear", padding_mode="zeros", align_corners=True)
-    return warped, inside > 0.999
-
-
-def warp_points(points: torch.Tensor, homography: torch.Tensor) -> torch.Tensor:
-    """(B, N, 2) pixels through (B, 3, 3) homographies (kornia's ``transform_points``)."""
-    return transform_points(homography.to(points.dtype), points)

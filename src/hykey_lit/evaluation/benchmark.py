@@ -14,9 +14,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from ..data import HyKeyDataModule, discover_scenes, open_scene, warp_points
+from ..data import HyKeyDataModule, discover_scenes, open_scene
 from ..data.samplers import evenly_spaced
-from ..geometry import fundamental_from_pose
+from ..geometry import fundamental_from_pose, sampson_distance, warp_points
 from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics, pair_pose_error, planar_pair_metrics
 from ..metrics.pose import FAILURE_DEG
 from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
@@ -139,7 +139,7 @@ def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = Fal
     results: dict[str, Any] = {"detector": detector.name, "config": asdict(config), "scenes": {}}
     for key in planar:
         values = {f"planar/{k}": float(v) for k, v in planar[key].compute().items()}
-        if key in pose:
+        if key in pose and pose[key].update_count:  # no real pairs: no pose numbers, not 0%
             values.update({f"pose/{k}": float(v) for k, v in pose[key].compute().items()})
         if key == "overall":
             precision = [r["exact_precision"] for r in pose_rows if "exact_precision" in r]
@@ -199,14 +199,12 @@ def _figures(detector: Any, config: EvalConfig, records: list[dict[str, Any]], p
                      title=f"{detector.name} planar: {len(m)} matches, MMA@3 {mma:.1f}%",
                      path=str(folder / f"planar_{rec['scene']}.png"))
         if "frame2" in rec:
-            from kornia.geometry.epipolar import sampson_epipolar_distance
-
             p2 = rec["pred"][2]
             m = detector.match(p0["descriptors"], p2["descriptors"])
             a, c = p0["keypoints"][m[:, 0]], p2["keypoints"][m[:, 1]]
             f = fundamental_from_pose(*(torch.from_numpy(rec[k]) for k in ("K0", "K2", "R_02", "t_02")))
-            s = sampson_epipolar_distance(torch.from_numpy(a)[None], torch.from_numpy(c)[None], f[None],
-                                          squared=False)[0].numpy() if len(m) else np.zeros(0)
+            s = sampson_distance(torch.from_numpy(a)[None], torch.from_numpy(c)[None], f[None])[0].numpy() \
+                if len(m) else np.zeros(0)
             plot_matches(pseudo_rgb(sample["image0"]), pseudo_rgb(sample["image2"]), a, c, error_colours(s, 5.0),
                          title=f"{detector.name} real pair: {len(m)} matches, median Sampson "
                                f"{np.median(s) if len(s) else 0:.2f} px", path=str(folder / f"real_{rec['scene']}.png"))

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import torch
 
-from ..metrics import mutual_nearest_matches
+from ..geometry import hamming_distance, mutual_nearest_indices, mutual_nearest_matches
 from ..viz import pseudo_rgb
 
 
@@ -47,7 +47,7 @@ class ClassicalDetector:
     ``modality="rgb"`` on the scene's registered RGB frames (``sift-rgb``, ``orb-rgb``).
 
     SIFT descriptors are L2-normalised and matched by mutual nearest cosine; ORB's binary descriptors by
-    mutual nearest Hamming distance (cross-checked brute force)."""
+    mutual nearest Hamming distance (the same rule as OpenCV's cross-checked brute-force matcher)."""
 
     def __init__(self, kind: str, top_k: int = 1024, modality: str = "hsi") -> None:
         if kind not in ("sift", "orb"):
@@ -84,8 +84,9 @@ class ClassicalDetector:
         if self.kind == "sift":
             return mutual_nearest_matches(torch.from_numpy(d0.astype(np.float32)),
                                           torch.from_numpy(d1.astype(np.float32))).numpy()
-        matches = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True).match(d0, d1)
-        return np.array([[m.queryIdx, m.trainIdx] for m in matches], dtype=np.int64).reshape(-1, 2)
+        index = mutual_nearest_indices(hamming_distance(d0, d1)[None])[0].numpy()
+        rows = np.flatnonzero(index >= 0)
+        return np.stack([rows, index[rows]], axis=1).astype(np.int64)
 
 
 def make_detector(spec: str, top_k: int = 1024, device: str = "cpu") -> LearnedDetector | ClassicalDetector:

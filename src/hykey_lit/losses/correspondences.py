@@ -7,7 +7,9 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from ..data.homography import warp_points
+from ..geometry import in_image, invert_homography, mutual_nearest, warp_points
+
+__all__ = ["PlanarCorrespondences", "in_image", "mutual_nearest", "planar_correspondences"]
 
 
 @dataclass
@@ -21,8 +23,9 @@ class PlanarCorrespondences:
         distance: (B, K0, K1) symmetric L2 reprojection distance, inf where either point is not ``inside``.
         distance_l1: (B, K0, K1) the L1 analogue (with gradient), for the reprojection loss.
         matches: (B, K0, K1) bool mutual nearest neighbours with distance < threshold.
-        nn01: (B, K0) index of the nearest inside point of view 1 to each warped point of view 0.
-        nn10: (B, K1) likewise.
+        nn01: (B, K0) index of the inside point of view 1 nearest to each warped point of view 0, measured in
+            view 1 (SPEC Part B 5.2: ||k1_j - H k0_i||), for the reliability loss.
+        nn10: (B, K1) the inside point of view 0 nearest to each H^-1 k1_j, measured in view 0.
     """
 
     warped01: Tensor
@@ -34,23 +37,6 @@ class PlanarCorrespondences:
     matches: Tensor
     nn01: Tensor
     nn10: Tensor
-
-
-def in_image(points: Tensor, height: int, width: int) -> Tensor:
-    """(..., 2) pixels -> (...) bool: inside [0, W-1] x [0, H-1]."""
-    x, y = points[..., 0], points[..., 1]
-    return (x >= 0) & (x <= width - 1) & (y >= 0) & (y <= height - 1)
-
-
-def mutual_nearest(distance: Tensor, threshold: float = float("inf")) -> Tensor:
-    """(B, N, M) distances -> (B, N, M) bool mutual nearest neighbours below ``threshold``."""
-    if distance.shape[-1] == 0 or distance.shape[-2] == 0:
-        return torch.zeros_like(distance, dtype=torch.bool)
-    row = distance.argmin(dim=2, keepdim=True)
-    col = distance.argmin(dim=1, keepdim=True)
-    is_row_min = torch.zeros_like(distance, dtype=torch.bool).scatter_(2, row, True)
-    is_col_min = torch.zeros_like(distance, dtype=torch.bool).scatter_(1, col, True)
-    return is_row_min & is_col_min & (distance < threshold)
 
 
 def planar_correspondences(points0: Tensor, valid0: Tensor, points1: Tensor, valid1: Tensor, h01: Tensor,
@@ -66,7 +52,7 @@ def planar_correspondences(points0: Tensor, valid0: Tensor, points1: Tensor, val
     """
     h, w = size
     warped01 = warp_points(points0, h01)
-    warped10 = warp_points(points1, torch.linalg.inv(h01.double()).to(h01.dtype))
+    warped10 = warp_points(points1, invert_homography(h01))
     inside0 = valid0 & in_image(warped01, h, w)
     inside1 = valid1 & in_image(warped10, h, w)
     diff0 = points0.unsqueeze(2) - warped10.unsqueeze(1)  # (B, K0, K1, 2) in view 0
@@ -74,9 +60,16 @@ def planar_correspondences(points0: Tensor, valid0: Tensor, points1: Tensor, val
     pair_ok = inside0.unsqueeze(2) & inside1.unsqueeze(1)
     distance_l1 = 0.5 * (diff0.abs().sum(-1) + diff1.abs().sum(-1))
     with torch.no_grad():
-        distance = 0.5 * (diff0.norm(dim=-1) + diff1.norm(dim=-1))
-        distance = distance.masked_fill(~pair_ok, float("inf"))
+        dist0, dist1 = diff0.norm(dim=-1), diff1.norm(dim=-1)
+        distance = (0.5 * (dist0 + dist1)).masked_fill(~pair_ok, float("inf"))
         matches = mutual_nearest(distance, threshold) & pair_ok
-        nn01 = distance.argmin(dim=2) if distance.shape[2] else torch.zeros_like(valid0, dtype=torch.long)
-        nn10 = distance.argmin(dim=1) if distance.shape[1] else torch.zeros_like(valid1, dtype=torch.long)
+        # the reliability loss's partner is the nearest point in one view, not in the two-view mean
+        nn01 = _argmin_or_zero(dist1.masked_fill(~pair_ok, float("inf")), 2, valid0)
+        nn10 = _argmin_or_zero(dist0.masked_fill(~pair_ok, float("inf")), 1, valid1)
     return PlanarCorrespondences(warped01, warped10, inside0, inside1, distance, distance_l1, matches, nn01, nn10)
+
+
+def _argmin_or_zero(distance: Tensor, dim: int, like: Tensor) -> Tensor:
+    if distance.shape[dim] == 0:
+        return torch.zeros_like(like, dtype=torch.long)
+    return distance.argmin(dim=dim)

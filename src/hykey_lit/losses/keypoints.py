@@ -3,6 +3,7 @@ validity masks (no ragged per-image lists, so every loss runs batched)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -22,6 +23,8 @@ class KeypointSet:
         dispersity: (B, K) DKD dispersity (0 for random points).
         detected: (B, K) bool: a DKD detection (False: a random point).
         valid: (B, K) bool: usable (a real peak or random point on a valid pixel, kept by the local NMS).
+        candidate: (B, K) bool: ``valid`` before the local NMS (None: not kept), so that a subset can be
+            suppressed again among itself (``only_detected``).
     """
 
     points: Tensor
@@ -30,14 +33,23 @@ class KeypointSet:
     dispersity: Tensor
     detected: Tensor
     valid: Tensor
+    candidate: Tensor | None = None
+
+    def _map(self, fn: Callable[[Tensor], Tensor]) -> KeypointSet:
+        return KeypointSet(*(None if (v := getattr(self, f)) is None else fn(v) for f in self.__dataclass_fields__))
 
     def index(self, rows: Tensor) -> KeypointSet:
-        return KeypointSet(*(getattr(self, f)[rows] for f in self.__dataclass_fields__))
+        return self._map(lambda v: v[rows])
 
-    def only_detected(self) -> KeypointSet:
-        """The detected part (the first block of points), e.g. for the epipolar term."""
+    def only_detected(self, nms_radius: float = 2.0) -> KeypointSet:
+        """The detected part (the first block of points) with the local NMS run among the detections alone, as
+        DKD without random points would give (SPEC Part B 5.3: the epipolar term's keypoints of I0): a random
+        point never suppresses a detection here."""
         k = int(self.detected[0].sum()) if self.detected.numel() else 0
-        return KeypointSet(*(getattr(self, f)[:, :k] for f in self.__dataclass_fields__))
+        part = self._map(lambda v: v[:, :k])
+        if part.candidate is not None:
+            part.valid = local_nms(part.points, part.scores, part.candidate, nms_radius)
+        return part
 
 
 def _valid_at(valid: Tensor, points: Tensor) -> Tensor:
@@ -85,5 +97,6 @@ def training_keypoints(outputs: dict[str, Tensor], top_k: int, random_points: in
         detected = torch.cat([detected, detected.new_zeros(b, random_points)], dim=1)
         valid = torch.cat([valid, _valid_at(valid_map, rand)], dim=1)
     point_scores = sample_map(scores, points)[..., 0]
-    valid = local_nms(points, point_scores, valid, nms_radius)
-    return KeypointSet(points, point_scores, sample_descriptors(descriptors, points), dispersity, detected, valid)
+    kept = local_nms(points, point_scores, valid, nms_radius)
+    return KeypointSet(points, point_scores, sample_descriptors(descriptors, points), dispersity, detected, kept,
+                       candidate=valid)

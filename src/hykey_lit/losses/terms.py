@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
-from kornia.geometry.epipolar import sampson_epipolar_distance
 from torch import Tensor, nn
 
+from ..geometry import sampson_distance
 from ..models.dkd import sample_map
 from .context import LossContext
 from .keypoints import KeypointSet
@@ -68,7 +68,10 @@ class ReprojectionLoss(nn.Module):
 
 class ReliabilityLoss(nn.Module):
     """L_rel: a keypoint whose descriptor is unlike its nearest neighbour's in the other view should score
-    low in both views; sparse, nearest-keypoint version of ALIKE's reliability loss (T = 0.1)."""
+    low in both views; sparse, nearest-keypoint version of ALIKE's reliability loss (T = 0.1).
+
+    The other view's score map is read at the warped positions with those positions detached (SPEC Part B
+    5.2): the term is about score confidence, and moving keypoints is the reprojection loss's job."""
 
     name = "rel"
 
@@ -78,7 +81,7 @@ class ReliabilityLoss(nn.Module):
 
     def _direction(self, own: KeypointSet, other_scores: Tensor, warped: Tensor, inside: Tensor,
                    similarity: Tensor, nearest: Tensor) -> tuple[Tensor, Tensor]:
-        a = sample_map(other_scores, warped)[..., 0] * own.scores * inside
+        a = sample_map(other_scores, warped.detach())[..., 0] * own.scores * inside
         best = similarity.gather(2, nearest.unsqueeze(2))[..., 0].detach()
         f = torch.exp((best - 1) / self.temperature)
         count = inside.sum(1).to(a.dtype)
@@ -135,7 +138,7 @@ class EpipolarLoss(nn.Module):
         bsz, na, nb = a.points.shape[0], a.points.shape[1], b.points.shape[1]
         pa = a.points.detach().float().unsqueeze(2).expand(bsz, na, nb, 2).reshape(bsz, -1, 2)
         pb = b.points.detach().float().unsqueeze(1).expand(bsz, na, nb, 2).reshape(bsz, -1, 2)
-        d2 = sampson_epipolar_distance(pa, pb, fundamental.float(), squared=True).view(bsz, na, nb)
+        d2 = sampson_distance(pa, pb, fundamental.float(), squared=True).view(bsz, na, nb)
         pair_ok = a.valid.unsqueeze(2) & b.valid.unsqueeze(1)
         r = torch.sqrt(d2 + 1e-12).clamp(max=self.max_px)
         with torch.no_grad():

@@ -1,4 +1,13 @@
-"""Areas under metric-versus-threshold curves (SPEC Part C 5)."""
+"""Areas under curves: metric versus pixel threshold (SPEC Part C 5), and the two pose AUCs.
+
+- ``threshold_auc``: the paper's planar AUC, trapezoid under metric(tau) over tau_1..tau_n / (tau_n - tau_1).
+- ``error_auc``: the AUC that SuperGlue, LightGlue and glue-factory report for pose and homography errors (their
+  ``pose_auc``): the area under the recall curve drawn through the sorted errors, points (0, 0) and
+  (e_(k), k / n), flat from the largest error below tau to tau, divided by tau.
+- ``pose_auc_1deg``: the reference code's pose AUC (SPEC Part B 6.2): the success curve sampled at 0, 1, ...,
+  tau degrees, trapezoid, divided by tau. It moves every error to the next whole degree minus 0.5, so an error
+  of 0.1 deg scores 90% at tau = 5.
+"""
 
 from __future__ import annotations
 
@@ -16,11 +25,26 @@ def threshold_auc(values: Sequence[float], thresholds: Sequence[float]) -> float
     return float(100 * np.trapezoid(v, t) / (t[-1] - t[0]))
 
 
-def pose_auc(errors: Sequence[float], threshold: float) -> float:
-    """Integrated pose AUC: the success curve sampled at 0, 1, ..., threshold degrees, trapezoid / threshold, %."""
+def error_auc(errors: Sequence[float], threshold: float) -> float:
+    """The literature's AUC of errors (pose in degrees, homography corner error in px) at ``threshold``, in %.
+
+    Infinite errors (failures) count as errors above every threshold. An empty list gives NaN (no pairs is not
+    0%)."""
+    e = np.sort(np.asarray(errors, dtype=np.float64))
+    if e.size == 0:
+        return float("nan")
+    recall = np.arange(1, e.size + 1, dtype=np.float64) / e.size
+    below = int(np.searchsorted(e, threshold, side="left"))  # errors < threshold
+    x = np.concatenate([[0.0], e[:below], [threshold]])
+    y = np.concatenate([[0.0], recall[:below], [recall[below - 1] if below else 0.0]])
+    return float(100 * np.trapezoid(y, x) / threshold)
+
+
+def pose_auc_1deg(errors: Sequence[float], threshold: float) -> float:
+    """The reference code's pose AUC: success curve at 0, 1, ..., threshold degrees, trapezoid / threshold, %."""
     e = np.asarray(errors, dtype=np.float64)
     if e.size == 0:
-        return 0.0
+        return float("nan")
     taus = np.arange(0, int(threshold) + 1, dtype=np.float64)
     success = (e[None, :] <= taus[:, None]).mean(axis=1)
     return float(100 * np.trapezoid(success, taus) / threshold)

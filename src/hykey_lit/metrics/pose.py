@@ -10,9 +10,9 @@ import numpy as np
 import torch
 from torch import Tensor
 from torchmetrics import Metric
-from torchmetrics.utilities import dim_zero_cat
 
-from .auc import pose_auc
+from .auc import error_auc, pose_auc_1deg
+from .states import concatenated
 
 POSE_THRESHOLDS = (5.0, 10.0, 20.0)
 FAILURE_DEG = 180.0
@@ -62,7 +62,10 @@ def pair_pose_error(m0: np.ndarray, m2: np.ndarray, k0: np.ndarray, k2: np.ndarr
 
 
 class PoseMetrics(Metric):
-    """mAA@tau = fraction of all pairs (failures included) with error <= tau, and the integrated AUC."""
+    """Per threshold tau: ``maa@tau``, the fraction of all pairs (failures included) with error <= tau (the
+    paper's mAA, SPEC Part B 6.2 ``pose_S``); ``auc_exact@tau``, the AUC that SuperGlue, LightGlue and
+    glue-factory report; ``auc_1deg@tau``, the reference code's 1-degree trapezoid (see ``metrics.auc``).
+    With no pairs every value is NaN: no pairs is not 0%."""
 
     full_state_update = False
 
@@ -75,15 +78,12 @@ class PoseMetrics(Metric):
         self.errors.append(torch.as_tensor(errors, dtype=torch.float64, device=self.device).reshape(-1))
 
     def compute(self) -> dict[str, Tensor]:
-        state = self.errors  # a list in one process; one concatenated tensor after a distributed sync
-        if isinstance(state, list):
-            errors = dim_zero_cat(state) if state else torch.zeros(0, dtype=torch.float64)
-        else:
-            errors = state.reshape(-1)
-        e = errors.cpu().numpy()
+        e = concatenated(self.errors).cpu().numpy()
+        nan = float("nan")
         out: dict[str, Tensor] = {"pairs": torch.tensor(float(len(e)), dtype=torch.float64)}
         for t in self.thresholds:
-            out[f"maa@{t:g}"] = torch.tensor(float((e <= t).mean()) if len(e) else 0.0, dtype=torch.float64)
-            out[f"auc@{t:g}"] = torch.tensor(pose_auc(e, t), dtype=torch.float64)
+            out[f"maa@{t:g}"] = torch.tensor(float((e <= t).mean()) if len(e) else nan, dtype=torch.float64)
+            out[f"auc_exact@{t:g}"] = torch.tensor(error_auc(e, t), dtype=torch.float64)
+            out[f"auc_1deg@{t:g}"] = torch.tensor(pose_auc_1deg(e, t), dtype=torch.float64)
         out["failures"] = torch.tensor(float((e >= FAILURE_DEG).sum()), dtype=torch.float64)
         return out

@@ -37,20 +37,30 @@ class DenseKeypointNet(nn.Module):
     def dense(self, x: Tensor) -> tuple[Tensor, Tensor]:
         raise NotImplementedError
 
+    def pad_and_mask(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """The input zero-padded at the bottom/right to a multiple of ``pad_multiple``, and the (B, 1, H, W)
+        validity mask of the unpadded input (SPEC Part B 1.9, 3.1)."""
+        h, w = x.shape[-2:]
+        valid = intensity_mask(x, self.mask_min, self.mask_max)
+        pad_h, pad_w = -h % self.pad_multiple, -w % self.pad_multiple
+        return (F.pad(x, (0, pad_w, 0, pad_h)) if pad_h or pad_w else x), valid
+
+    @staticmethod
+    def finish(logits: Tensor, raw: Tensor, valid: Tensor) -> dict[str, Tensor]:
+        """Crop to the mask's size; sigmoid scores, unit descriptors, both zero where ``valid`` is False."""
+        h, w = valid.shape[-2:]
+        validf = valid.to(logits.dtype)
+        scores = logits[..., :h, :w].sigmoid() * validf
+        descriptors = F.normalize(raw[..., :h, :w], dim=1, eps=1e-12) * validf
+        return {"scores": scores, "descriptors": descriptors, "valid": valid}
+
     def forward(self, x: Tensor, sparse_descriptors: bool = False) -> dict[str, Tensor]:
         """``scores`` (B, 1, H, W) in [0, 1], ``descriptors`` (B, D, H, W) unit norm, both zero where
         ``valid`` (B, 1, H, W) is False (SPEC Part B 1.9). ``sparse_descriptors`` is accepted for HyKeyNet's
         interface; these networks always return the dense map."""
         self._check_input(x)
-        h, w = x.shape[-2:]
-        valid = intensity_mask(x, self.mask_min, self.mask_max)
-        pad_h, pad_w = -h % self.pad_multiple, -w % self.pad_multiple
-        padded = F.pad(x, (0, pad_w, 0, pad_h)) if pad_h or pad_w else x
-        logits, raw = self.dense(padded)
-        validf = valid.to(logits.dtype)
-        scores = logits[..., :h, :w].sigmoid() * validf
-        descriptors = F.normalize(raw[..., :h, :w], dim=1, eps=1e-12) * validf
-        return {"scores": scores, "descriptors": descriptors, "valid": valid}
+        padded, valid = self.pad_and_mask(x)
+        return self.finish(*self.dense(padded), valid)
 
     def detect(self, x: Tensor, top_k: int | None = None) -> list[dict[str, Tensor]]:
         """One dict per image: ``keypoints`` (N, 2) pixels (x, y), ``scores`` (N,), ``descriptors`` (N, D),

@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from .descriptor_field import HeadDescriptorField
+from ..cpu_backend.descriptor_field import HeadDescriptorField
 
 
 @dataclass

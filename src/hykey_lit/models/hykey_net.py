@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Literal
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from ..cpu_backend import HeadDescriptorField, hykey_forward
 from .base import DenseKeypointNet
-from .cpu_conv import conv3x3
-from .descriptor_field import HeadDescriptorField
-from .masking import MASK_MAX_MEAN, MASK_MIN_MEAN, intensity_mask
-from .spectral_conv import as_nchw, as_nhwc, fold_batch_norm, spectral_conv_bn_relu
-from .upsampled_conv import conv3x3_of_upsampled
+from .masking import MASK_MAX_MEAN, MASK_MIN_MEAN
 
-Implementation = Literal["fast", "plain"]
+Implementation = Literal["auto", "plain", "cpu"]
+IMPLEMENTATIONS = ("auto", "plain", "cpu")
 
 
 class ConvUnit3d(nn.Module):
@@ -27,12 +26,7 @@ class ConvUnit3d(nn.Module):
         self.bn = nn.BatchNorm3d(out_channels)
 
     def forward(self, x: Tensor) -> Tensor:
-        """Standard layout (B, C, D, H, W): the plain implementation."""
         return F.relu(self.bn(self.conv(x)))
-
-    def forward_band_major(self, x: Tensor) -> Tensor:
-        """Band-major layout (B, D, H, W, C): same numbers through 2D kernels (see ``spectral_conv``)."""
-        return spectral_conv_bn_relu(x, self.conv, self.bn)
 
 
 class EncoderStage(nn.Module):
@@ -49,13 +43,6 @@ class EncoderStage(nn.Module):
             x = unit(x)
         return F.max_pool3d(x, kernel_size=(1, 2, 2), stride=(1, 2, 2))
 
-    def forward_band_major(self, x: Tensor) -> Tensor:
-        for unit in self.units:
-            x = unit.forward_band_major(x)
-        b = x.shape[0]
-        pooled = as_nhwc(F.max_pool2d(as_nchw(x.flatten(0, 1)), kernel_size=2, stride=2))
-        return pooled.view(b, -1, *pooled.shape[1:])
-
 
 class HyKeyNet(DenseKeypointNet):
     """HyKey keypoint detector and descriptor for hyperspectral cubes.
@@ -69,11 +56,10 @@ class HyKeyNet(DenseKeypointNet):
         temperature: DKD soft-argmax temperature (paper 0.1).
         top_k: default keypoints per image for ``detect``.
         mask_min, mask_max: bounds of the intensity validity mask (SPEC Part B 1.9).
-        implementation: ``"fast"`` (Conv3d as batched 2D convs without the taps that only see padding, folded
-            eval batch norms, the two coarser head inputs convolved before upsampling, a faster CPU conv backward,
-            descriptors only where sampled on request; see ``spectral_conv``, ``upsampled_conv``, ``cpu_conv``
-            and ``descriptor_field``) or ``"plain"`` (the layers as written, nn.Conv3d and all). Same
-            parameters and outputs (up to float rounding).
+        implementation: ``"auto"`` (default): the hand-written CPU kernels (``hykey_lit.cpu_backend``) for CPU
+            tensors, these layers as written (cuDNN, ``torch.compile``) on any other device; ``"plain"``: always
+            these layers; ``"cpu"``: always the CPU kernels. Same parameters and outputs (to float rounding), so a
+            checkpoint loads under every choice. (``"fast"``, the former name of ``"cpu"``, still works.)
     """
 
     pad_multiple = 32
@@ -89,15 +75,13 @@ class HyKeyNet(DenseKeypointNet):
         top_k: int = 1024,
         mask_min: float = MASK_MIN_MEAN,
         mask_max: float = MASK_MAX_MEAN,
-        implementation: Implementation = "fast",
+        implementation: Implementation = "auto",
     ) -> None:
         super().__init__()
         if bands < 1:
             raise ValueError(f"bands must be >= 1, got {bands}")
         if len(channels) != 3 or min(channels) < 1:
             raise ValueError(f"channels must be three positive widths, got {channels}")
-        if implementation not in ("fast", "plain"):
-            raise ValueError(f"implementation must be 'fast' or 'plain', got {implementation!r}")
         # the constructor arguments, so that a checkpoint can rebuild the network (``hykey_lit.training``)
         self.init_args = {"bands": bands, "channels": list(channels), "dim": dim, "units_per_stage": units_per_stage,
                           "radius": radius, "temperature": temperature, "top_k": top_k, "mask_min": mask_min,
@@ -105,15 +89,27 @@ class HyKeyNet(DenseKeypointNet):
         self.bands, self.dim = bands, dim
         self.radius, self.temperature, self.top_k = radius, temperature, top_k
         self.mask_min, self.mask_max = mask_min, mask_max
-        self.implementation: Implementation = implementation
+        self.implementation = implementation
         widths = (1, *channels)
-        self.stages = nn.ModuleList(
-            EncoderStage(widths[i], widths[i + 1], units_per_stage) for i in range(3)
-        )
+        self.stages = nn.ModuleList(EncoderStage(widths[i], widths[i + 1], units_per_stage) for i in range(3))
         self.head_conv = nn.Conv2d(sum(channels), dim, kernel_size=3, padding=1)
         self.head_bn = nn.BatchNorm2d(dim)
         self.out_conv = nn.Conv2d(dim, dim + 1, kernel_size=3, padding=1)
         self.reset_parameters()
+
+    @property
+    def implementation(self) -> Implementation:
+        return self._implementation
+
+    @implementation.setter
+    def implementation(self, value: str) -> None:
+        if value == "fast":
+            warnings.warn('HyKeyNet(implementation="fast") is now "cpu" (the default "auto" picks it on a CPU)',
+                          DeprecationWarning, stacklevel=3)
+            value = "cpu"
+        if value not in IMPLEMENTATIONS:
+            raise ValueError(f"implementation must be one of {IMPLEMENTATIONS}, got {value!r}")
+        self._implementation = value
 
     def reset_parameters(self) -> None:
         """Kaiming-normal (fan_out, ReLU) convolutions, zero biases, BN weight 1 / bias 0 (SPEC Part B 3.8)."""
@@ -125,79 +121,36 @@ class HyKeyNet(DenseKeypointNet):
                 nn.init.ones_(module.weight)
                 nn.init.zeros_(module.bias)
 
-    def _encode(self, x: Tensor) -> list[Tensor]:
-        """Three (B, c_i, H / 2^i, W / 2^i) maps, spectrally averaged."""
-        features = []
-        if self.implementation == "plain":
-            h = x.unsqueeze(1)  # (B, 1, D, H, W)
-            for stage in self.stages:
-                h = stage(h)
-                features.append(h.mean(dim=2))  # AdaptiveAvgPool3d to depth 1
-        else:
-            h = x.contiguous().unsqueeze(-1)  # band-major channels-last (B, D, H, W, 1)
-            for stage in self.stages:
-                h = stage.forward_band_major(h)
-                features.append(as_nchw(h.mean(dim=1)))
-        return features
+    def dense(self, padded: Tensor) -> tuple[Tensor, Tensor]:
+        """The paper's layers on a padded (B, bands, H', W') cube: score logits and raw descriptors."""
+        h = padded.unsqueeze(1)  # (B, 1, D, H, W): the bands are the 3D convolutions' depth
+        maps = []
+        for stage in self.stages:
+            h = stage(h)
+            maps.append(h.mean(dim=2))  # AdaptiveAvgPool3d to depth 1
+        size = (padded.shape[-2], padded.shape[-1])
+        up = [F.interpolate(m, size=size, mode="bilinear", align_corners=True) for m in maps]
+        out = self.out_conv(F.relu(self.head_bn(self.head_conv(torch.cat(up, dim=1)))))
+        return out[:, -1:], out[:, :-1]
+
+    def uses_cpu_kernels(self, x: Tensor) -> bool:
+        return self.implementation == "cpu" or (self.implementation == "auto" and x.device.type == "cpu")
 
     def forward(self, x: Tensor, sparse_descriptors: bool = False) -> dict[str, Tensor | HeadDescriptorField]:
         """Dense scores and descriptors.
 
         Args:
             x: (B, bands, H, W) normalised cube in [0, 1]; any H, W.
-            sparse_descriptors: return the descriptors as a ``HeadDescriptorField`` that computes them only
-                where they are sampled (training samples ~1,000 points per image; see ``descriptor_field``).
-                Same values; the fast implementation only (the plain one returns the dense map).
+            sparse_descriptors: with the CPU kernels, return the descriptors as a ``HeadDescriptorField`` that
+                computes them only where they are sampled (training samples ~1,000 points per image). Same
+                values; the plain layers return the dense map.
 
         Returns:
             ``scores`` (B, 1, H, W) in [0, 1], ``descriptors`` (B, D, H, W) unit norm, both zero where
             ``valid`` (B, 1, H, W) bool is False.
         """
+        if not self.uses_cpu_kernels(x):
+            return super().forward(x)
         self._check_input(x)
-        h, w = x.shape[-2:]
-        valid = intensity_mask(x, self.mask_min, self.mask_max)
-        pad_h, pad_w = -h % self.pad_multiple, -w % self.pad_multiple
-        padded = F.pad(x, (0, pad_w, 0, pad_h)) if pad_h or pad_w else x
-        size = (padded.shape[-2], padded.shape[-1])
-        features = self._encode(padded)
-        if self.implementation == "plain":
-            up = [F.interpolate(f, size=size, mode="bilinear", align_corners=True) for f in features]
-            head = F.relu(self.head_bn(self.head_conv(torch.cat(up, dim=1))))
-            out = self.out_conv(head)[..., :h, :w]
-        else:
-            head = self._fast_head(features, size, h, w)
-            if sparse_descriptors:
-                weight, bias = self.out_conv.weight, self.out_conv.bias
-                # the whole map, not its crop + 1: the gradient of a slice is a zero-filled contiguous tensor, and
-                # adding it to the channels-last one of the descriptors took 8.7 s at 272x512 (same values)
-                logits = conv3x3(head, weight[-1:], bias[-1:])[..., :h, :w]
-                field = HeadDescriptorField(head, weight[:-1], bias[:-1], valid)
-                return {"scores": torch.sigmoid(logits) * valid.to(logits.dtype), "descriptors": field,
-                        "valid": valid}
-            out = self.out_conv(head[..., : h + 1, : w + 1])[..., :h, :w]
-        validf = valid.to(out.dtype)
-        scores = torch.sigmoid(out[:, -1:]) * validf
-        descriptors = F.normalize(out[:, :-1], dim=1, eps=1e-12) * validf
-        return {"scores": scores, "descriptors": descriptors, "valid": valid}
-
-    def _fast_head(self, features: list[Tensor], size: tuple[int, int], h: int, w: int) -> Tensor:
-        """The ReLU'd head map (B, D, rows, cols), channels-last; rows/cols cover the crop plus one."""
-        rows, cols = size
-        if not self.head_bn.training:
-            # In eval the head only needs the padded rows/columns that touch the crop, one per 3x3 conv:
-            # cropping early is exact there. Training keeps the full map, since the head's batch statistics
-            # are taken over it (as in the reference).
-            rows, cols = min(h + 2, rows), min(w + 2, cols)
-        weight, bias = self.head_conv.weight, self.head_conv.bias
-        folded = not self.head_bn.training and self.head_bn.track_running_stats
-        if folded:
-            weight, bias = fold_batch_norm(weight, bias, self.head_bn)
-        # the 1/2-resolution map is upsampled and convolved; the coarser two are convolved before upsampling
-        # (``upsampled_conv``: exact, ~10x fewer operations, but not for the 1/2-resolution map)
-        fine, *coarse = features
-        weight_fine, *weight_coarse = weight.split([f.shape[1] for f in features], dim=1)
-        up = F.interpolate(fine, size=size, mode="bilinear", align_corners=True)[..., :rows, :cols]
-        pre = conv3x3(up, weight_fine.contiguous(memory_format=torch.channels_last), bias)
-        for f, weight_f in zip(coarse, weight_coarse):
-            pre = pre + conv3x3_of_upsampled(f, weight_f, size, (rows, cols))
-        return F.relu(pre if folded else self.head_bn(pre), inplace=True)
+        padded, valid = self.pad_and_mask(x)
+        return hykey_forward(self, padded, valid, sparse_descriptors)

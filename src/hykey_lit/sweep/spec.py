@@ -52,8 +52,18 @@ class ReportMetric:
     scale: float = 1.0
 
 
-DEFAULT_REPORT_METRICS = (ReportMetric("Rep AUC", "test/planar/rep_auc"), ReportMetric("MS AUC", "test/planar/ms_auc"),
-                          ReportMetric("mAA@10", "test/pose/maa@10", 100.0))
+# Test metrics a sweep file's ``report.metrics`` can name by label (or give as {label, key, scale}). mAA is the
+# paper's (fraction of pairs); the two pose AUCs are the literature's (SuperGlue, LightGlue, glue-factory) and the
+# reference code's 1-degree trapezoid (docs/metrics.md).
+METRIC_CATALOGUE = {m.label: m for m in (
+    *(ReportMetric(f"{name} AUC", f"test/planar/{key}_auc") for key, name in
+      (("rep", "Rep"), ("ms", "MS"), ("mma", "MMA"), ("mha", "MHA"))),
+    *(ReportMetric(f"H AUC@{t}px", f"test/planar/h_auc@{t}") for t in (1, 3, 5)),
+    *(ReportMetric(f"mAA@{t}", f"test/pose/maa@{t}", 100.0) for t in (5, 10, 20)),
+    *(ReportMetric(f"pose AUC@{t} (literature)", f"test/pose/auc_exact@{t}") for t in (5, 10, 20)),
+    *(ReportMetric(f"pose AUC@{t} (reference, 1 deg)", f"test/pose/auc_1deg@{t}") for t in (5, 10, 20)),
+)}
+DEFAULT_REPORT_METRICS = tuple(METRIC_CATALOGUE[label] for label in ("Rep AUC", "MS AUC", "mAA@10"))
 
 
 @dataclass(frozen=True)
@@ -199,8 +209,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     layout = str(report.get("layout", "terms" if cells else "params"))
     if layout not in REPORT_LAYOUTS:
         raise _fail(path, f"report.layout {layout!r}: one of {REPORT_LAYOUTS}")
-    metrics = tuple(ReportMetric(str(m["label"]), str(m["key"]), float(m.get("scale", 1.0)))
-                    for m in report.get("metrics", [])) or DEFAULT_REPORT_METRICS
+    metrics = tuple(_report_metric(path, m) for m in report.get("metrics", [])) or DEFAULT_REPORT_METRICS
     pruner = raw.get("pruner")
     if pruner is not None and (not isinstance(pruner, dict) or pruner.get("type") not in ("median", "none")):
         raise _fail(path, "pruner: {type: median, n_startup_trials: N, n_warmup_steps: N} or {type: none}")
@@ -214,3 +223,15 @@ def load_spec(path: str | Path) -> SweepSpec:
         heartbeat_interval=int(heartbeat.get("interval", 30)), grace_period=int(heartbeat.get("grace", 90)),
         max_retry=int(raw.get("max_retry", 2)), report_layout=layout, report_metrics=metrics,
     )
+
+
+def _report_metric(path: Path, entry: Any) -> ReportMetric:
+    """A catalogue label (``mAA@10``) or a mapping {label, key, scale}."""
+    if isinstance(entry, str):
+        if entry not in METRIC_CATALOGUE:
+            raise _fail(path, f"report.metrics: unknown metric {entry!r}; the catalogue has "
+                              f"{sorted(METRIC_CATALOGUE)}, or give {{label: ..., key: test/..., scale: ...}}")
+        return METRIC_CATALOGUE[entry]
+    if not isinstance(entry, dict) or "key" not in entry or "label" not in entry:
+        raise _fail(path, f"report.metrics: {entry!r} needs a label and a key (or is a catalogue label)")
+    return ReportMetric(str(entry["label"]), str(entry["key"]), float(entry.get("scale", 1.0)))

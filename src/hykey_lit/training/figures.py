@@ -7,12 +7,9 @@ from typing import Any
 
 import numpy as np
 import torch
-from kornia.geometry.epipolar import sampson_epipolar_distance
 from torch import nn
 
-from ..data.homography import warp_points
-from ..geometry import fundamental_from_pose
-from ..metrics import mutual_nearest_matches
+from ..geometry import fundamental_from_pose, mutual_nearest_matches, sampson_distance, warp_points
 from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 
 
@@ -47,7 +44,7 @@ def training_figures(network: nn.Module, batch: dict[str, Any], top_k: int) -> d
         q0, q2 = g0["keypoints"][m[:, 0]].double().cpu(), g2["keypoints"][m[:, 1]].double().cpu()
         f = fundamental_from_pose(batch["K0"][0].double().cpu(), batch["K2"][0].double().cpu(),
                                   batch["R_02"][0].double().cpu(), batch["t_02"][0].double().cpu())
-        sampson = sampson_epipolar_distance(q0[None], q2[None], f[None], squared=False)[0].numpy() if len(m) else \
+        sampson = sampson_distance(q0[None], q2[None], f[None])[0].numpy() if len(m) else \
             np.zeros(0)
         lines = (torch.cat([q0[:5], torch.ones(min(5, len(q0)), 1, dtype=q0.dtype)], 1) @ f.T).numpy()
         figures["matches_real"] = plot_matches(

@@ -13,8 +13,9 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from ..geometry import mutual_nearest_matches
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
-from ..metrics import PlanarMetrics, PoseMetrics, mutual_nearest_matches, pair_pose_error
+from ..metrics import PlanarMetrics, PoseMetrics, pair_pose_error
 from ..models import HyKeyNet
 
 
@@ -229,10 +230,9 @@ class HyKeyLitModule(L.LightningModule):
 
     def _log_metrics(self, stage: str, planar: PlanarMetrics, pose: PoseMetrics) -> dict[str, float]:
         values = {f"{stage}/planar/{k}": float(v) for k, v in planar.compute().items()}
-        pose_values = pose.compute()
-        values.update({f"{stage}/pose/{k}": float(v) for k, v in pose_values.items()})
         parts = [values[f"{stage}/planar/{k}@3"] for k in ("rep", "ms", "mma", "mha")]
-        if float(pose_values["pairs"]) > 0:
+        if pose.update_count:  # no real pairs: no pose numbers (not 0%)
+            values.update({f"{stage}/pose/{k}": float(v) for k, v in pose.compute().items()})
             parts.append(values[f"{stage}/pose/maa@10"])  # failures count as failures (SPEC Part C 2)
         values[f"{stage}/score"] = float(np.mean(parts))
         self.log_dict(values, sync_dist=False)

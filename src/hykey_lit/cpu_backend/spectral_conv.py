@@ -8,7 +8,7 @@ batched over the output bands; the optimised 2D kernels (oneDNN on CPU, cuDNN on
 Features on this path are stored "band-major, channels-last": a contiguous (B, D, H, W, C) tensor. Then
 - the stacked input of every output band is one copy of contiguous C-runs (the weight is permuted to match),
 - each conv reads and writes the channels-last layout its fast kernels prefer, with no reorder,
-- BatchNorm3d is a 2D batch norm over (B * D, C, H, W): the same statistics over (B, D, H, W).
+- BatchNorm3d runs on a (B, C, D, H, W) view of the same memory (channels-last-3d): the module itself, no copy.
 Where a cube has one output band (stages 2 and 3) the spectral taps that only read padding are left out of
 the stack (``kept_taps``). The stacking has a written-out backward (``_SpectralWindows``), and in CPU
 training the stacking and the convolution are one step that saves the smaller input (``_SpectralConv``).
@@ -182,30 +182,33 @@ def fold_batch_norm(weight: Tensor, bias: Tensor | None, bn: nn.modules.batchnor
     return folded, base * scale + bn.bias
 
 
-def spectral_conv_bn_relu(x: Tensor, conv: nn.Conv3d, bn: nn.BatchNorm3d) -> Tensor:
+def spectral_conv_bn_relu(x: Tensor, conv: nn.Conv3d, bn: nn.Module) -> Tensor:
     """Conv3d(3x3x3, stride (2, 1, 1), pad 1) + BatchNorm3d + ReLU on band-major (B, D, H, W, C).
 
-    In training (or without running statistics) the batch norm uses batch statistics over (B, D, H, W) and
-    updates the running ones exactly as nn.BatchNorm3d does; in eval it is folded into the convolution.
+    In training (or without running statistics) ``bn`` itself is called, on a (B, C, D, H, W) view of the
+    convolution's output (channels-last-3d memory, no copy), so that a converted ``SyncBatchNorm`` or any other
+    module in its place runs; in eval it is folded into the convolution.
     """
     b = x.shape[0]
     taps = kept_taps(x.shape[1])
-    if bn.training or not bn.track_running_stats:
+    folded = not bn.training and getattr(bn, "track_running_stats", False) and type(bn) in _FOLDABLE
+    if not folded:
         weight = spectral_weight(conv, taps)
         if uses_cpu_backward(x, weight):
             out = _SpectralConv.apply(x, weight, conv.bias, taps)
         else:
             out = F.conv2d(as_nchw(spectral_windows(x, taps)), weight, conv.bias, padding=1)
-        momentum = 0.0 if bn.momentum is None else bn.momentum
-        if bn.training and bn.track_running_stats and bn.num_batches_tracked is not None:
-            bn.num_batches_tracked.add_(1)
-            if bn.momentum is None:  # cumulative moving average, as nn.BatchNorm
-                momentum = 1.0 / float(bn.num_batches_tracked)
-        out = F.batch_norm(out, bn.running_mean, bn.running_var, bn.weight, bn.bias, True, momentum, bn.eps)
-    else:
-        weight, bias = fold_batch_norm(spectral_weight(conv, taps), conv.bias, bn)
-        out = F.conv2d(as_nchw(spectral_windows(x, taps)), weight.contiguous(memory_format=torch.channels_last),
-                       bias, padding=1)
+        nhwc = as_nhwc(out)  # a view: the conv's output is channels-last
+        cube = nhwc.view(b, -1, *nhwc.shape[1:]).permute(0, 4, 1, 2, 3)  # (B, C, D, H, W), channels-last-3d
+        out = F.relu(bn(cube), inplace=True)
+        return out.permute(0, 2, 3, 4, 1).contiguous()
+    weight, bias = fold_batch_norm(spectral_weight(conv, taps), conv.bias, bn)
+    out = F.conv2d(as_nchw(spectral_windows(x, taps)), weight.contiguous(memory_format=torch.channels_last),
+                   bias, padding=1)
     out = F.relu(out, inplace=True)
     nhwc = as_nhwc(out)
     return nhwc.view(b, -1, *nhwc.shape[1:])
+
+
+# eval batch norms that are folded into the preceding convolution (a SyncBatchNorm in eval is one too)
+_FOLDABLE = (nn.BatchNorm3d, nn.SyncBatchNorm)
