@@ -80,7 +80,15 @@ def test_nonfinite_loss_skips_the_step_then_stops(batch: dict, monkeypatch: pyte
     monkeypatch.setattr(module, "epi_weight", lambda: 0.0)
     monkeypatch.setattr(module, "log", lambda *a, **k: None)
     monkeypatch.setattr(module.terms["desc"], "forward", lambda ctx: torch.tensor(float("nan")))
-    assert module.training_step(batch, 0) is None and module.training_step(batch, 1) is None
+    for step in range(2):
+        before = [p.detach().clone() for p in module.parameters()]
+        zero = module.training_step(batch, step)
+        assert float(zero.detach()) == 0.0 and module._drop_gradients
+        zero.backward()
+        module.on_after_backward()  # what Lightning calls next: no gradient, so the optimizer moves nothing
+        assert all(p.grad is None for p in module.parameters())
+        torch.optim.Adam(module.parameters(), lr=1.0).step()
+        assert all(torch.equal(a, b) for a, b in zip(before, module.parameters()))
     with pytest.raises(RuntimeError, match="NaN or infinite for 3 steps in a row"):
         module.training_step(batch, 2)
     assert module.nonfinite_steps == 3
@@ -130,3 +138,67 @@ def test_checkpoint_rebuilds_the_module(tiny_data: dict, tmp_path: Path) -> None
     module = HyKeyLitModule.from_checkpoint(str(best))
     assert isinstance(module.network, HyKeyNet) and module.network.dim == 8
     assert (tmp_path / "tiny" / "test_metrics.md").read_text().count("|") > 10
+
+
+def _bf16_rounded(outputs: dict) -> dict:
+    return {k: v.bfloat16().float() if v.is_floating_point() else v for k, v in outputs.items()}
+
+
+def test_losses_run_in_float32_under_bf16_autocast(batch: dict) -> None:
+    """The precision policy: network outputs as bf16-mixed gives them (bf16), the losses computed from them in
+    float32 equal the float32 losses of the same (bf16-representable) outputs."""
+    module = small_module(weights={"epi": 0.25})
+    views = [batch["image0"], batch["image1"], batch["image2"]]
+    with torch.no_grad():
+        outputs = module.network(torch.cat(views))
+    parts = module_code._split(_bf16_rounded(outputs), [v.shape[0] for v in views])
+    torch.manual_seed(5)  # the same random points in both
+    reference = module.losses_from_outputs(batch, parts, epi_weight=0.25)
+    torch.manual_seed(5)
+    bf16_parts = [{k: v.bfloat16() if v.is_floating_point() else v for k, v in p.items()} for p in parts]
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        mixed = module.losses_from_outputs(batch, bf16_parts, epi_weight=0.25)
+    assert set(mixed) == set(reference) == {"pk", "rp", "rel", "desc", "epi"}
+    for name, value in mixed.items():
+        assert value.dtype == torch.float32, name
+        assert value.item() == pytest.approx(reference[name].item(), rel=1e-6, abs=1e-7), name
+
+
+def test_compile_flag_compiles_the_network_in_place() -> None:
+    module = small_module(compile=True)
+    assert module.network._compiled_call_impl is not None  # nn.Module.compile: the state dict keeps its keys
+    assert all(not k.startswith("_orig_mod") for k in module.state_dict())
+
+
+@pytest.mark.slow
+def test_two_process_fit_survives_a_nan_on_one_rank(tiny_data: dict, tmp_path: Path) -> None:
+    """DDP (gloo, 2 CPU processes): rank 1's loss is NaN at step 1. Both ranks skip that step together and
+    finish, their weights are identical, and the validation numbers equal a 1-process validation of the saved
+    weights on the same data."""
+    import subprocess
+    import sys
+
+    from lightning.pytorch import Trainer
+
+    script = Path(__file__).parent / "_ddp_fit.py"
+    done = subprocess.run([sys.executable, str(script), str(tmp_path), str(tiny_data["robotic"]),
+                           str(tiny_data["invivo"])], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    ranks = [torch.load(tmp_path / f"rank{r}.pt") for r in (0, 1)]
+    assert [r["world_size"] for r in ranks] == [2, 2] and [r["global_step"] for r in ranks] == [3, 3]
+    assert [r["nonfinite_steps"] for r in ranks] == [1, 1]  # skipped on both ranks, not on rank 1 alone
+    for name, value in ranks[0]["parameters"].items():
+        assert torch.equal(value, ranks[1]["parameters"][name]), name
+    assert all(torch.isfinite(v).all() for v in ranks[0]["parameters"].values())
+
+    module = HyKeyLitModule.from_checkpoint(str(tmp_path / "ddp" / "checkpoints" / "last.ckpt"))
+    dm = HyKeyDataModule(robotic_root=str(tiny_data["robotic"]), invivo_root=str(tiny_data["invivo"]), batch_size=4,
+                         val_frames=4, partner_stride=2, partner_max_offset=6, eval_partner_offset=3, num_workers=0)
+    trainer = Trainer(accelerator="cpu", devices=1, logger=False, enable_progress_bar=False,
+                      enable_model_summary=False)
+    trainer.validate(module, datamodule=dm, verbose=False)
+    single = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
+    two = ranks[0]["val"]
+    assert "val/planar/mma@3" in single and set(single) == set(two)
+    for key in single:
+        assert two[key] == pytest.approx(single[key], abs=1e-9), key

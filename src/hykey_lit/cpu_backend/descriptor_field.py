@@ -41,6 +41,10 @@ class HeadDescriptorField:
         b, _, h, w = self.valid.shape
         return b, self.weight.shape[0], h, w
 
+    def float(self) -> HeadDescriptorField:
+        """The same field on a float32 head (as ``Tensor.float``; the losses' precision policy)."""
+        return HeadDescriptorField(self.head.float(), self.weight, self.bias, self.valid)
+
     def split(self, sizes: list[int]) -> list[HeadDescriptorField]:
         """One field per block of images (e.g. the I0 / I1 / I2 views of a batched forward)."""
         heads, valids = torch.split(self.head, sizes), torch.split(self.valid, sizes)

@@ -35,6 +35,11 @@ def _split(outputs: dict[str, Any], sizes: list[int]) -> list[dict[str, Any]]:
     return [{k: parts[k][i] for k in parts} for i in range(len(sizes))]
 
 
+def float32_outputs(outputs: dict[str, Any]) -> dict[str, Any]:
+    """Network outputs in float32 (tensors and ``HeadDescriptorField`` alike; masks stay bool)."""
+    return {k: v.float() if (not isinstance(v, Tensor) or v.is_floating_point()) else v for k, v in outputs.items()}
+
+
 def _accepts_sparse_descriptors(network: nn.Module) -> bool:
     return "sparse_descriptors" in inspect.signature(network.forward).parameters
 
@@ -54,8 +59,17 @@ class HyKeyLitModule(L.LightningModule):
         gt_threshold: ground-truth match distance in px (5).
         lr, weight_decay, warmup_steps: Adam with coupled L2 (the reference's 1e-4) and a linear warm-up.
         init_from: a checkpoint to start from (shape-matching weights only; the two-stage recipe).
-        max_nonfinite_in_a_row: a NaN/inf loss skips its step; this many in a row stop the run.
+        max_nonfinite_in_a_row: a NaN/inf loss skips its step (on every rank at once: the decision is taken
+            across ranks); this many in a row stop the run (on every rank at once).
         image_log_every_n_steps: log match figures to the logger every N training steps (0 = never).
+        compile: compile the network with ``torch.compile`` (the plain layers that run on a GPU compile
+            without graph breaks; the CPU kernels are left to eager mode by ``implementation="auto"``).
+
+    Precision policy (``trainer.precision: bf16-mixed``): the network runs under autocast; everything after
+    it, keypoint selection and every loss term, runs in float32 with autocast off. bf16 keeps 8 bits of
+    mantissa: a cosine similarity of 0.99 is stored as 0.9883, which the descriptor and epipolar logits
+    (cos - 1) / 0.1 and the reliability weight exp((cos - 1) / 0.1) turn into errors of a few percent, and the
+    pixel distances of the correspondences (hundreds of px) would lose whole pixels.
     """
 
     def __init__(
@@ -74,6 +88,7 @@ class HyKeyLitModule(L.LightningModule):
         init_from: str | None = None,
         max_nonfinite_in_a_row: int = 5,
         image_log_every_n_steps: int = 0,
+        compile: bool = False,
     ) -> None:
         super().__init__()
         self.network = network if network is not None else HyKeyNet()
@@ -89,9 +104,12 @@ class HyKeyLitModule(L.LightningModule):
         self.test_planar, self.test_pose = PlanarMetrics(), PoseMetrics()
         self._nonfinite_in_a_row = 0
         self.nonfinite_steps = 0
+        self._drop_gradients = False
         self._last_step_time: float | None = None
         if init_from:
             self.load_network_weights(init_from)
+        if compile:
+            self.network.compile()  # in place: the state dict keeps its keys
 
     # -- setup -------------------------------------------------------------------------------------------
     @classmethod
@@ -146,7 +164,14 @@ class HyKeyLitModule(L.LightningModule):
 
     def losses_from_outputs(self, batch: dict[str, Any], outputs: list[dict[str, Any]], epi_weight: float,
                             terms: Collection[str] | None = None) -> dict[str, Tensor]:
-        """The active terms (or those of ``terms`` among them) from the network outputs of I0, I1 (and I2)."""
+        """The active terms (or those of ``terms`` among them) from the network outputs of I0, I1 (and I2), in
+        float32 with autocast off (the precision policy above)."""
+        device_type = batch["image0"].device.type
+        with torch.autocast(device_type, enabled=False):
+            return self._losses_float32(batch, [float32_outputs(o) for o in outputs], epi_weight, terms)
+
+    def _losses_float32(self, batch: dict[str, Any], outputs: list[dict[str, Any]], epi_weight: float,
+                        terms: Collection[str] | None) -> dict[str, Tensor]:
         use_epi = self._uses_epi(batch, epi_weight)
         hp = self.hparams
         n_random = hp.top_k if hp.random_points else 0
@@ -163,14 +188,20 @@ class HyKeyLitModule(L.LightningModule):
         return {name: term(ctx) for name, term in self.terms.items()
                 if weights[name] > 0 and (terms is None or name in terms)}
 
-    def training_step(self, batch: dict[str, Any], batch_idx: int) -> Tensor | None:
+    def training_step(self, batch: dict[str, Any], batch_idx: int) -> Tensor:
         epi_weight = self.epi_weight()
         losses = self.compute_losses(batch, epi_weight)
         weights = {**self.weights, "epi": epi_weight}
         total = sum(weights[name] * value for name, value in losses.items())
         bsz = batch["image0"].shape[0]
-        if not isinstance(total, Tensor) or not torch.isfinite(total):
-            return self._skip_nonfinite(losses)
+        finite = isinstance(total, Tensor) and bool(torch.isfinite(total))
+        if not self._all_ranks(finite):  # all ranks skip together: a rank that skips alone hangs DDP
+            self._skip_nonfinite(losses, here=not finite)
+            # Lightning refuses a None loss under DDP: every rank backpropagates a zero that reaches every parameter
+            # (so that DDP's gradient all-reduce runs as usual), then drops the gradients before the optimizer step
+            # (``on_after_backward``): Adam skips parameters without a gradient, so nothing moves.
+            self._drop_gradients = True
+            return sum((p * 0).sum() for p in self.parameters() if p.requires_grad)
         self._nonfinite_in_a_row = 0
         self.log("train/loss", total, prog_bar=True, batch_size=bsz)
         for name, value in losses.items():
@@ -185,18 +216,31 @@ class HyKeyLitModule(L.LightningModule):
             self._log_images(batch)
         return total
 
-    def _skip_nonfinite(self, losses: dict[str, Tensor]) -> None:
+    def on_after_backward(self) -> None:
+        if self._drop_gradients:
+            for p in self.parameters():
+                p.grad = None
+            self._drop_gradients = False
+
+    def _all_ranks(self, flag: bool) -> bool:
+        """``flag`` and-ed over all ranks (itself with one process)."""
+        if self._trainer is None or self.trainer.world_size <= 1:
+            return flag
+        value = torch.tensor(1.0 if flag else 0.0, device=self.device)
+        return bool(self.trainer.strategy.reduce(value, reduce_op="min") > 0.5)
+
+    def _skip_nonfinite(self, losses: dict[str, Tensor], here: bool = True) -> None:
+        """Count a skipped step; raise after ``max_nonfinite_in_a_row`` in a row (on every rank: all agree)."""
         self._nonfinite_in_a_row += 1
         self.nonfinite_steps += 1
-        self.log("train/nonfinite_steps", float(self.nonfinite_steps))
-        bad = [n for n, v in losses.items() if not torch.isfinite(v)]
+        self.log("train/nonfinite_steps", float(self.nonfinite_steps), rank_zero_only=True)
+        bad = [n for n, v in losses.items() if not torch.isfinite(v)] if here else ["on another rank"]
         if self._nonfinite_in_a_row >= self.hparams.max_nonfinite_in_a_row:
             raise RuntimeError(
                 f"the loss was NaN or infinite for {self._nonfinite_in_a_row} steps in a row (terms: {bad}) at "
                 f"global step {self.global_step}; lower model.lr, check the data (python -m hykey_lit.synth "
                 "--report / open_scene), or use trainer.precision 32-true")
         print(f"warning: non-finite loss (terms {bad}) at step {self.global_step}: step skipped")
-        return None
 
     # -- validation and test -----------------------------------------------------------------------------
     def _evaluate_batch(self, batch: dict[str, Any], planar: PlanarMetrics, pose: PoseMetrics) -> None:
@@ -221,6 +265,13 @@ class HyKeyLitModule(L.LightningModule):
                                           batch["t_02"][j].double().cpu().numpy()))
         if errors:
             pose.update(errors)
+
+    def on_validation_start(self) -> None:
+        # every rank validates with rank 0's batch-norm statistics, the ones its checkpoint holds (without
+        # sync_batchnorm each rank's running statistics follow its own batches)
+        if self._trainer is not None and self.trainer.world_size > 1 and torch.distributed.is_initialized():
+            for buffer in self.network.buffers():
+                torch.distributed.broadcast(buffer, src=0)
 
     def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
         self._evaluate_batch(batch, self.val_planar, self.val_pose)
