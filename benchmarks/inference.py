@@ -28,6 +28,9 @@ from reference_detector import per_image_dkd
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--implementation", default="auto", choices=["auto", "plain", "cpu"],
+                        help="HyKeyNet implementation measured against the plain reference (auto: CPU kernels on a "
+                             "CPU, plain layers on a GPU)")
     parser.add_argument("--height", type=int, default=272)
     parser.add_argument("--width", type=int, default=512)
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 6])
@@ -43,7 +46,7 @@ def main() -> None:
         torch.backends.cudnn.benchmark = True
         torch.backends.cuda.matmul.allow_tf32 = True
         torch.backends.cudnn.allow_tf32 = True
-    fast = HyKeyNet().to(device).eval()
+    fast = HyKeyNet(implementation=args.implementation).to(device).eval()
     plain = HyKeyNet(implementation="plain").to(device).eval()
     plain.load_state_dict(fast.state_dict())
     compiled = torch.compile(fast) if args.compile else None

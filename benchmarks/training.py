@@ -67,6 +67,9 @@ def plain_step(module: HyKeyLitModule, batch: dict) -> torch.Tensor:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--implementation", default="auto", choices=["auto", "plain", "cpu"],
+                        help="HyKeyNet implementation measured against the plain reference (auto: CPU kernels on a "
+                             "CPU, plain layers on a GPU)")
     parser.add_argument("--height", type=int, default=272)
     parser.add_argument("--width", type=int, default=512)
     parser.add_argument("--batch", type=int, default=6)
@@ -79,7 +82,7 @@ def main() -> None:
     torch.manual_seed(0)
     batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v
              for k, v in training_batch(args.batch, args.height, args.width).items()}
-    fast = HyKeyLitModule(network=HyKeyNet(), weights=WEIGHTS).to(device).train()
+    fast = HyKeyLitModule(network=HyKeyNet(implementation=args.implementation), weights=WEIGHTS).to(device).train()
     plain = HyKeyLitModule(network=HyKeyNet(implementation="plain"), weights=WEIGHTS).to(device).train()
     plain.load_state_dict(fast.state_dict())
     opt_fast = torch.optim.Adam(fast.parameters(), lr=1e-6)
@@ -105,7 +108,8 @@ def main() -> None:
     print("  measured batched step", flush=True)
     ref = measure(per_image, device, args.repeats)
     print_table(["step", "samples/s", "s/step", "peak MB"], [
-        ["batched (HyKeyLitModule)", f"{args.batch / ours.seconds:.3f}", f"{ours.seconds:.2f}", f"{ours.peak_mb:.0f}"],
+        [f"batched (HyKeyLitModule, {args.implementation})", f"{args.batch / ours.seconds:.3f}",
+         f"{ours.seconds:.2f}", f"{ours.peak_mb:.0f}"],
         ["plain per-image, per-pair", f"{args.batch / ref.seconds:.3f}", f"{ref.seconds:.2f}", f"{ref.peak_mb:.0f}"],
         ["ratio", f"{ref.seconds / ours.seconds:.2f}x", "", ""],
     ])

@@ -9,6 +9,7 @@ import torch.nn.functional as F
 
 from hykey_lit.geometry import warp_points
 from hykey_lit.metrics import (
+    THRESHOLDS,
     PlanarMetrics,
     PoseMetrics,
     error_auc,
@@ -237,3 +238,32 @@ def test_metrics_agree_under_a_two_process_split(tmp_path) -> None:  # noqa: ANN
     for key in single:
         assert split[key] == pytest.approx(single[key]), key
     assert single["planar/pairs"] == 4 and single["pose/maa@10"] == 0.5
+
+
+def test_device_metrics_equal_the_former_float64_ones_on_real_detections(tiny_data: dict, tmp_path) -> None:  # noqa: ANN001
+    """The float32 on-device metrics give the numbers of the former float64 CPU code (``benchmarks/
+    reference_metrics.py``) on SIFT detections of the tiny test split, pair by pair."""
+    import sys
+    from pathlib import Path
+
+    from hykey_lit.evaluation import ClassicalDetector, EvalConfig, export_predictions
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from reference_metrics import planar_pair_metrics_float64
+
+    root = str(Path(tiny_data["robotic"]).parent)
+    detector = ClassicalDetector("sift", 300)
+    records = export_predictions(detector, EvalConfig(data=root, split="test", step=3, top_k=300), tmp_path,
+                                 progress=False)
+    assert len(records) >= 8
+    compared = 0
+    for rec in records:
+        p0, p1 = rec["pred"][0], rec["pred"][1]
+        args = (torch.from_numpy(p0["keypoints"]), torch.from_numpy(p0["descriptors"]),
+                torch.from_numpy(p1["keypoints"]), torch.from_numpy(p1["descriptors"]), torch.from_numpy(rec["H_01"]),
+                rec["size"])
+        new, old = planar_pair_metrics(*args), planar_pair_metrics_float64(*args, THRESHOLDS)
+        for key in ("rep", "ms", "mma", "mha", "matches"):
+            assert np.allclose(new[key], old[key], rtol=0, atol=1e-12), key
+        compared += int(new["matches"][0] > 0)
+    assert compared >= 8

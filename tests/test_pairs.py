@@ -124,7 +124,8 @@ def test_datamodule_half_and_half(roots: tuple[Path, Path]) -> None:
         robotic_rows = [i for i, s in enumerate(batch["source"]) if s == "robotic"]
         assert batch["index2"].tolist() == robotic_rows
         assert batch["image2"].shape == (2, 16, 32, 48) and batch["R_02"].shape == (2, 3, 3)
-        assert batch["image0"].shape == (4, 16, 32, 48) and batch["valid1"].dtype == torch.bool
+        assert batch["image0"].shape == (4, 16, 32, 48)
+        assert not any(k.startswith("valid") for k in batch)  # the network makes the masks: the loader does not
         for r, t in zip(batch["R_02"], batch["t_02"]):
             assert torch.allclose(r @ r.T, torch.eye(3), atol=1e-5) and t.norm() > 0
     val = next(iter(dm.val_dataloader()))

@@ -150,4 +150,6 @@ def test_tiny_data_reads_with_open_scene_and_the_datamodule(tiny_data: dict) -> 
     batch = next(iter(dm.train_dataloader()))
     assert batch["source"].count("robotic") == 2 and batch["image2"].shape == (2, 16, 48, 64)
     # the field stop darkens the corners: they are masked
-    assert not batch["valid0"][:, 0, 0, 0].any()
+    from hykey_lit.models import intensity_mask
+
+    assert not intensity_mask(batch["image0"])[:, 0, 0, 0].any()

@@ -202,3 +202,25 @@ def test_two_process_fit_survives_a_nan_on_one_rank(tiny_data: dict, tmp_path: P
     assert "val/planar/mma@3" in single and set(single) == set(two)
     for key in single:
         assert two[key] == pytest.approx(single[key], abs=1e-9), key
+
+
+def test_gpu_profile_sets_precision_cudnn_and_matmul(monkeypatch: pytest.MonkeyPatch) -> None:
+    from hykey_lit.fit import apply_profile, packaged_config
+
+    monkeypatch.setattr(torch.backends.cudnn, "benchmark", False)
+    before = torch.get_float32_matmul_precision()
+    try:
+        config: dict = {"precision": None}
+        apply_profile("gpu", config)
+        assert config["precision"] == "bf16-mixed" and torch.backends.cudnn.benchmark
+        assert torch.get_float32_matmul_precision() == "high"
+        explicit = {"precision": "32-true"}
+        apply_profile("gpu", explicit)
+        assert explicit["precision"] == "32-true"  # a precision the config names wins over the profile's
+        with pytest.raises(SystemExit, match="profiles are"):
+            apply_profile("tpu", {})
+    finally:
+        torch.set_float32_matmul_precision(before)
+    import yaml
+
+    assert yaml.safe_load(Path(packaged_config("paper")).read_text())["profile"] == "gpu"

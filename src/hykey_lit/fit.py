@@ -21,6 +21,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import torch
 from lightning.pytorch import Trainer
 from lightning.pytorch.accelerators import CPUAccelerator
 from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, ModelCheckpoint
@@ -60,6 +61,26 @@ def git_commit() -> str | None:
         return None
 
 
+PROFILES = {
+    # one GPU or many: bf16 autocast (the losses stay float32, see HyKeyLitModule), cuDNN's autotuner for the
+    # fixed 272x512 input, TF32 matrix products (the reference trains with matmul precision 'high' too)
+    "gpu": {"precision": "bf16-mixed", "cudnn_benchmark": True, "matmul_precision": "high"},
+}
+
+
+def apply_profile(name: str | None, trainer_config: dict[str, Any]) -> None:
+    """Apply a trainer profile: its precision where ``trainer.precision`` is not set, and the torch settings."""
+    if name is None:
+        return
+    if name not in PROFILES:
+        raise SystemExit(f"--profile {name!r}: the profiles are {sorted(PROFILES)}")
+    profile = PROFILES[name]
+    if trainer_config.get("precision") is None:
+        trainer_config["precision"] = profile["precision"]
+    torch.backends.cudnn.benchmark = profile["cudnn_benchmark"]
+    torch.set_float32_matmul_precision(profile["matmul_precision"])
+
+
 class HyKeyCLI(LightningCLI):
     """LightningCLI with run folders, W&B + CSV loggers and the checkpoint callbacks built in.
 
@@ -85,6 +106,9 @@ class HyKeyCLI(LightningCLI):
         parser.add_argument("--wandb.tags", default=[], type=list[str])
         parser.add_argument("--wandb.job_type", default="train")
         parser.add_argument("--wandb.enabled", default=True, type=bool)
+        parser.add_argument("--profile", default=None, type=str | None,
+                            help="trainer profile: 'gpu' = bf16-mixed precision (unless trainer.precision is given), "
+                                 "cudnn.benchmark on, float32 matmul precision 'high' (TF32); paper.yaml uses it")
         parser.add_argument("--keep_freed_memory", default=False, type=bool,
                             help="on the CPU, keep freed memory for reuse instead of returning it to the system "
                                  "(glibc): ~1.5x faster batched steps at 160x256, but the heap fragments and grows "
@@ -123,6 +147,7 @@ class HyKeyCLI(LightningCLI):
             callbacks.append(EarlyStopping(monitor="val/score", mode="max", patience=cfg["early_stopping_patience"],
                                            min_delta=0.001))
         trainer_config = {**self._get(self.config_init, "trainer", default={}), **kwargs}
+        apply_profile(cfg["profile"], trainer_config)
         if trainer_config.get("logger") is not False:
             trainer_config["logger"] = loggers
         trainer_config["default_root_dir"] = str(run_dir)

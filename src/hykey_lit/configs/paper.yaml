@@ -4,11 +4,11 @@
 #   python -m hykey_lit.fit --config paper --data.robotic_root /data/robotic --data.invivo_root /data/invivo
 seed_everything: 42
 run_name: paper
+profile: gpu   # bf16-mixed, cudnn.benchmark, float32 matmul precision 'high' (see fit.PROFILES)
 trainer:
   accelerator: auto
   devices: auto
   max_epochs: 20
-  precision: bf16-mixed
   gradient_clip_val: 1.0
   val_check_interval: 0.5
   log_every_n_steps: 50

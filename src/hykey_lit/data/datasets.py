@@ -10,7 +10,6 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from ..models.masking import MASK_MAX_MEAN, MASK_MIN_MEAN, intensity_mask
 from .errors import SceneError
 from .homography import WarpPreset, sample_homography, warp_images
 from .partner import choose_partner, fixed_partner
@@ -50,8 +49,6 @@ class PairDataset(Dataset):
         partner_max_offset: int = 100,
         partner_offset: int | None = None,
         seed: int = 42,
-        mask_min: float = MASK_MIN_MEAN,
-        mask_max: float = MASK_MAX_MEAN,
         with_rgb: bool = False,
     ) -> None:
         self.scenes = list(scenes)
@@ -64,7 +61,6 @@ class PairDataset(Dataset):
         self.partner_stride, self.partner_max_offset = partner_stride, partner_max_offset
         self.partner_offset = partner_offset
         self.seed = seed
-        self.mask_min, self.mask_max = mask_min, mask_max
         if with_partner:
             for scene in self.scenes:
                 if not scene.has_poses or scene.K is None:
@@ -87,15 +83,14 @@ class PairDataset(Dataset):
         else:
             homography = sample_homography(h, w, rng_for(self.seed, epoch, index, STREAM_HOMOGRAPHY), self.warp)
         h01 = torch.from_numpy(homography).to(torch.float32)
-        warped, inside = warp_images(image0.unsqueeze(0), h01.unsqueeze(0))
+        # the network computes each view's validity mask itself (SPEC Part B 1.9): none is made here
+        warped, _ = warp_images(image0.unsqueeze(0), h01.unsqueeze(0), inside=False)
         photometric = rng_for(self.seed, epoch, index, STREAM_PHOTOMETRIC)
         image0 = photometric_augment(image0, self.augment_strength, photometric)
         image1 = photometric_augment(warped[0], self.augment_strength, photometric)
         sample: dict[str, Any] = {
             "image0": image0,
             "image1": image1,
-            "valid0": self._valid(image0),
-            "valid1": self._valid(image1) & inside[0],
             "H_01": h01,
             "source": self.source,
             "scene": scene.name,
@@ -110,7 +105,6 @@ class PairDataset(Dataset):
             k = torch.from_numpy(scene.K).to(torch.float32)
             sample.update({
                 "image2": image2,
-                "valid2": self._valid(image2),
                 "K0": k,
                 "K2": k.clone(),
                 "R_02": torch.from_numpy(rotation).to(torch.float32),
@@ -121,11 +115,8 @@ class PairDataset(Dataset):
                 sample["rgb2"] = scene.rgb(partner)
         if self.with_rgb and scene.has_rgb:
             sample["rgb0"] = scene.rgb(position)
-            sample["rgb1"] = warp_images(sample["rgb0"].unsqueeze(0), h01.unsqueeze(0))[0][0]
+            sample["rgb1"] = warp_images(sample["rgb0"].unsqueeze(0), h01.unsqueeze(0), inside=False)[0][0]
         return sample
-
-    def _valid(self, image: torch.Tensor) -> torch.Tensor:
-        return intensity_mask(image.unsqueeze(0), self.mask_min, self.mask_max)[0]
 
     def _partner(self, position: int, n_frames: int, rng: np.random.Generator) -> int:
         if self.partner_offset is not None:
@@ -155,7 +146,7 @@ class InVivoDataset(PairDataset):
         super().__init__(scenes, **kwargs)
 
 
-PAIR2_KEYS = ("image2", "valid2", "K0", "K2", "R_02", "t_02")
+PAIR2_KEYS = ("image2", "K0", "K2", "R_02", "t_02")
 
 
 def collate_pairs(samples: list[dict[str, Any]]) -> dict[str, Any]:
@@ -165,7 +156,7 @@ def collate_pairs(samples: list[dict[str, Any]]) -> dict[str, Any]:
     if len(sizes) > 1:
         raise ValueError(f"samples of one batch must share (C, H, W); got {sorted(sizes)}")
     batch: dict[str, Any] = {}
-    for key in ("image0", "image1", "valid0", "valid1", "H_01"):
+    for key in ("image0", "image1", "H_01"):
         batch[key] = torch.stack([s[key] for s in samples])
     for key in ("source", "scene", "frame0"):
         batch[key] = [s[key] for s in samples]

@@ -25,19 +25,22 @@ def in_image(points: Tensor, height: int, width: int) -> Tensor:
     return (x >= 0) & (x <= width - 1) & (y >= 0) & (y <= height - 1)
 
 
-def warp_images(images: Tensor, homographies: Tensor) -> tuple[Tensor, Tensor]:
+def warp_images(images: Tensor, homographies: Tensor, inside: bool = True) -> tuple[Tensor, Tensor | None]:
     """Warp a batch by homographies: out(H x) = in(x), bilinear, zero outside.
 
     Args:
         images: (B, C, H, W).
         homographies: (B, 3, 3) source -> warped pixel maps.
+        inside: also return the mask of pixels whose source lies inside the image (a second warp).
 
     Returns:
-        warped (B, C, H, W) and inside (B, 1, H, W) bool: pixels whose source lies inside the image.
+        warped (B, C, H, W) and inside (B, 1, H, W) bool (None when not asked for).
     """
     b, _, h, w = images.shape
     hom = homographies.to(images.dtype)
     warped = warp_perspective(images, hom, (h, w), mode="bilinear", padding_mode="zeros", align_corners=True)
+    if not inside:
+        return warped, None
     ones = torch.ones(b, 1, h, w, dtype=images.dtype, device=images.device)
-    inside = warp_perspective(ones, hom, (h, w), mode="bilinear", padding_mode="zeros", align_corners=True)
-    return warped, inside > 0.999
+    covered = warp_perspective(ones, hom, (h, w), mode="bilinear", padding_mode="zeros", align_corners=True)
+    return warped, covered > 0.999

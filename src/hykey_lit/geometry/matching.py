@@ -6,23 +6,30 @@ kornia's ``match_mnn`` works on one pair at a time with L2 distances; the losses
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 from torch import Tensor
 
 
-def mutual_nearest_indices(distance: Tensor, threshold: float = float("inf")) -> Tensor:
+def mutual_nearest_indices(distance: Tensor, threshold: float = float("inf"), largest: bool = False) -> Tensor:
     """(B, N, M) distances -> (B, N) long: the column j that is row i's mutual nearest neighbour with
-    distance < ``threshold``, or -1. Ties go to the lowest index (torch's argmin)."""
+    distance < ``threshold``, or -1. ``largest``: the entries are similarities (the largest is nearest; no
+    threshold). Ties go to the lowest index."""
     b, n, m = distance.shape
     if n == 0 or m == 0:
         return torch.full((b, n), -1, dtype=torch.long, device=distance.device)
-    best01 = distance.argmin(dim=2)
-    best10 = distance.argmin(dim=1)
+    # min/max with indices run ~2.5x faster than argmin/argmax on a CPU (torch 2.13, 1024 x 1024)
+    reduce = torch.max if largest else torch.min
+    best, best01 = reduce(distance, dim=2)
+    best10 = reduce(distance, dim=1).indices
     back = best10.gather(1, best01)
     rows = torch.arange(n, device=distance.device).unsqueeze(0)
-    close = distance.gather(2, best01.unsqueeze(2))[..., 0] < threshold
-    return torch.where((back == rows) & close, best01, torch.full_like(best01, -1))
+    keep = back == rows
+    if not largest:
+        keep &= best < threshold
+    return torch.where(keep, best01, torch.full_like(best01, -1))
 
 
 def mutual_nearest(distance: Tensor, threshold: float = float("inf")) -> Tensor:
@@ -34,14 +41,45 @@ def mutual_nearest(distance: Tensor, threshold: float = float("inf")) -> Tensor:
     return out
 
 
+def mutual_nearest_blocks(block: Callable[[int, int], Tensor], n: int, m: int, largest: bool = False,
+                          device: torch.device | None = None) -> tuple[Tensor, Tensor]:
+    """Mutual nearest neighbours of an (N, M) matrix given a block at a time: ``block(r0, r1)`` -> (r1 - r0, M).
+
+    Returns (N,) long, the mutual nearest column of each row or -1, and (N,) its value. The same answer as
+    ``mutual_nearest_indices`` on the whole matrix (ties to the lowest index). On a CPU the blocks stay under
+    1 MB: a whole 1024 x 1024 float32 matrix is a fresh 4 MB allocation per pair, which glibc and transparent
+    huge pages fault in anew each time (5 ms against 0.9 ms for the product itself, measured with
+    THP_MEM_ALLOC_ENABLE=1); on other devices one block."""
+    device = device if device is not None else torch.device("cpu")
+    if n == 0 or m == 0:
+        return torch.full((n,), -1, dtype=torch.long, device=device), torch.zeros(n, device=device)
+    rows = max(1, 2**18 // m) if device.type == "cpu" else n
+    reduce = torch.max if largest else torch.min
+    row_value, row_index, col_value, col_index = [], [], None, None
+    for r0 in range(0, n, rows):
+        values = block(r0, min(r0 + rows, n))
+        best, index = reduce(values, dim=1)
+        row_value.append(best)
+        row_index.append(index)
+        cbest, cindex = reduce(values, dim=0)
+        if col_value is None:
+            col_value, col_index = cbest, cindex
+        else:  # a later block wins only when strictly better: ties stay with the lower row
+            better = cbest > col_value if largest else cbest < col_value
+            col_value = torch.where(better, cbest, col_value)
+            col_index = torch.where(better, cindex + r0, col_index)
+    best01, value = torch.cat(row_index), torch.cat(row_value)
+    mutual = col_index[best01] == torch.arange(n, device=best01.device)
+    return torch.where(mutual, best01, torch.full_like(best01, -1)), value
+
+
 def mutual_nearest_matches(desc0: Tensor, desc1: Tensor) -> Tensor:
     """(N, D), (M, D) unit descriptors -> (K, 2) index pairs (i, j) that are each other's best cosine match.
 
     Runs on the descriptors' device in float32 (no thresholds, as in the paper's evaluation)."""
-    if desc0.shape[0] == 0 or desc1.shape[0] == 0:
-        return torch.zeros(0, 2, dtype=torch.long, device=desc0.device)
-    similarity = desc0.float() @ desc1.float().T
-    index = mutual_nearest_indices(-similarity.unsqueeze(0))[0]
+    a, b = desc0.float(), desc1.float()
+    index, _ = mutual_nearest_blocks(lambda r0, r1: a[r0:r1] @ b.T, a.shape[0], b.shape[0], largest=True,
+                                     device=a.device)
     rows = torch.nonzero(index >= 0)[:, 0]
     return torch.stack([rows, index[rows]], dim=1)
 

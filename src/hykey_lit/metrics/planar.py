@@ -15,7 +15,7 @@ import torch
 from torch import Tensor
 from torchmetrics import Metric
 
-from ..geometry import in_image, invert_homography, mutual_nearest_indices, mutual_nearest_matches, warp_points
+from ..geometry import in_image, invert_homography, mutual_nearest_blocks, mutual_nearest_matches, warp_points
 from .auc import error_auc, threshold_auc
 from .states import concatenated
 
@@ -64,9 +64,13 @@ def planar_pair_metrics(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, 
     n_cov = 0.5 * (n0 + n1)
     taus = torch.tensor(thresholds, device=device, dtype=torch.float32)
     if n0 and n1:
-        d = 0.5 * (_pixel_distance(kp0[cov0], w10[cov1]) + _pixel_distance(w01[cov0], kp1[cov1]))
-        index = mutual_nearest_indices(d[None])[0]
-        dist = d.gather(1, index.clamp_min(0)[:, None])[:, 0][index >= 0]
+        a, a_warped, b, b_warped = kp0[cov0], w01[cov0], kp1[cov1], w10[cov1]
+
+        def distance(r0: int, r1: int) -> Tensor:  # d_ij = (|k0_i - H^-1 k1_j| + |H k0_i - k1_j|) / 2
+            return 0.5 * (_pixel_distance(a[r0:r1], b_warped) + _pixel_distance(a_warped[r0:r1], b))
+
+        index, value = mutual_nearest_blocks(distance, n0, n1, device=device)
+        dist = value[index >= 0]
         out["rep"] = (dist[:, None] <= taus).sum(0).cpu().double().numpy() / n_cov
     if matches is None:
         matches = mutual_nearest_matches(desc0.to(device), desc1.to(device))
