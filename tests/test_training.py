@@ -224,3 +224,17 @@ def test_gpu_profile_sets_precision_cudnn_and_matmul(monkeypatch: pytest.MonkeyP
     import yaml
 
     assert yaml.safe_load(Path(packaged_config("paper")).read_text())["profile"] == "gpu"
+
+
+@pytest.mark.slow
+def test_resume_from_an_epoch_end_checkpoint_is_exact(tiny_data: dict, tmp_path: Path) -> None:
+    """Two epochs in one go, and one epoch then a resume from its last.ckpt: the same weights, bit for bit."""
+    extra = ("--test", "false", "--data.frames_per_epoch", "8")
+    fit_main(_fit_args(tiny_data, tmp_path / "straight", *extra, "--trainer.max_epochs", "2"))
+    fit_main(_fit_args(tiny_data, tmp_path / "resumed", *extra, "--trainer.max_epochs", "1"))
+    fit_main(_fit_args(tiny_data, tmp_path / "resumed", *extra, "--trainer.max_epochs", "2", "--ckpt_path", "last"))
+    straight = torch.load(tmp_path / "straight" / "tiny" / "checkpoints" / "last.ckpt", weights_only=False)
+    resumed = torch.load(tmp_path / "resumed" / "tiny" / "checkpoints" / "last.ckpt", weights_only=False)
+    assert straight["global_step"] == resumed["global_step"] == 4
+    for key, value in straight["state_dict"].items():
+        assert torch.equal(value, resumed["state_dict"][key]), key

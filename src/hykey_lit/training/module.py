@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import random
 import time
 from collections.abc import Collection
 from typing import Any
@@ -134,6 +135,29 @@ class HyKeyLitModule(L.LightningModule):
         skipped = len(own) - len(matching)
         kept = f", kept {skipped} as initialised" if skipped else ""
         print(f"init_from {path}: loaded {len(matching)} tensors{kept}")
+
+    # -- exact resume ------------------------------------------------------------------------------------------
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        """Keep the random states (the training points are drawn from torch's generator) so that a resumed run
+        continues exactly where the saved one was (Lightning saves none)."""
+        name, keys, pos, has_gauss, gauss = np.random.get_state()
+        # plain types and tensors only: Lightning reads checkpoints with torch.load(weights_only=True)
+        checkpoint["rng_states"] = {"torch": torch.get_rng_state(),
+                                    "numpy": [name, torch.from_numpy(keys.astype(np.int64)), pos, has_gauss, gauss],
+                                    "python": random.getstate()}
+        if torch.cuda.is_available() and torch.cuda.is_initialized():
+            checkpoint["rng_states"]["cuda"] = torch.cuda.get_rng_state_all()
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        states = checkpoint.get("rng_states")
+        if not states:
+            return
+        torch.set_rng_state(states["torch"])
+        name, keys, pos, has_gauss, gauss = states["numpy"]
+        np.random.set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, gauss))
+        random.setstate(states["python"])
+        if "cuda" in states and torch.cuda.is_available() and len(states["cuda"]) == torch.cuda.device_count():
+            torch.cuda.set_rng_state_all(states["cuda"])
 
     def configure_optimizers(self) -> dict[str, Any]:
         optimizer = torch.optim.Adam(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
