@@ -25,7 +25,11 @@ def test_sift_benchmark_writes_tables_and_reuses_its_cache(tiny_data: dict, tmp_
     detector = ClassicalDetector("sift", 200)
     results = evaluate(detector, config, tmp_path / "sift", figures=True, progress=False)
     overall = results["overall"]
-    assert 0 <= overall["planar/mma@3"] <= 1 and overall["pose/pairs"] > 0 and "exact/precision@3" in overall
+    assert overall["pose/pairs"] > 0 and "exact/precision@3" in overall
+    # SIFT on exact warps of smooth synthetic tissue (measured 0.85 / 0.87 / 0.88): with H^-1 in place of H the
+    # MMA falls near 0; the values grow with the threshold
+    assert overall["planar/mma@3"] > 0.7 and overall["planar/mha@3"] > 0.6 and overall["planar/rep@3"] > 0.3
+    assert overall["planar/mma@1"] <= overall["planar/mma@3"] <= overall["planar/mma@5"]
     for name in ("planar.csv", "pose.csv", "summary.json", "scene_summary.csv", "figures/pose_success.png"):
         assert (tmp_path / "sift" / name).stat().st_size > 0, name
     assert set(json.loads((tmp_path / "sift" / "summary.json").read_text())["scenes"]) == set(results["scenes"])
@@ -133,3 +137,21 @@ def test_table_shows_missing_and_nan_as_dashes_and_never_bold() -> None:
     rows = {"a": {"planar/rep_auc": 50.0, "pose/maa@10": float("nan")}, "b": {"planar/rep_auc": 70.0}}
     text = format_table(rows)
     assert "**70.00**" in text and "**–**" not in text and "0.00" not in text.replace("50.00", "").replace("70.00", "")
+
+
+def test_the_cache_never_serves_predictions_of_changed_data(tiny_data: dict, tmp_path: Path,
+                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cache is keyed on the data's files: after the test frames are zeroed in place it recomputes."""
+    import shutil
+
+    root = tmp_path / "data"
+    shutil.copytree(tiny_data["robotic"], root)
+    config = EvalConfig(data=str(root), split="test", step=3, top_k=100, max_frames=2)
+    detector = ClassicalDetector("sift", 100)
+    evaluate(detector, config, tmp_path / "out", figures=False, progress=False)
+    for scene in (root / "splits" / "test.yaml").read_text().split():
+        for frame in (root / scene.strip("- ")).glob("HSI/*.npy"):
+            np.save(frame, np.zeros_like(np.load(frame)))
+    monkeypatch.setattr(detector, "detect", lambda cubes: (_ for _ in ()).throw(AssertionError("recomputed")))
+    with pytest.raises(AssertionError, match="recomputed"):
+        evaluate(detector, config, tmp_path / "out", figures=False, progress=False)

@@ -23,8 +23,8 @@ def test_infer_writes_a_figure_with_drawn_matches(tiny_data: dict, tmp_path: Pat
     # match lines: saturated green (planar inliers, low Sampson error) or red
     coloured = ((g > 150) & (r < 100) & (b < 100)) | ((r > 150) & (g < 100) & (b < 100))
     assert coloured.sum() > 50
-    if pair == "planar":
-        assert 0.0 <= numbers["mma"] <= 1.0
+    if pair == "planar":  # SIFT on an exact warp without photometric change: nearly every match is right
+        assert numbers["mma"] > 0.8
 
 
 def test_infer_rejects_an_index_outside_the_scene(tiny_data: dict, tmp_path: Path) -> None:

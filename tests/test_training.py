@@ -102,7 +102,27 @@ def _fit_args(tiny_data: dict, runs: Path, *extra: str) -> list[str]:
 
 @pytest.mark.slow
 def test_fast_dev_run_through_the_cli(tiny_data: dict, tmp_path: Path) -> None:
-    fit_main(_fit_args(tiny_data, tmp_path, "--trainer.fast_dev_run", "true"))
+    from lightning.pytorch import Callback
+
+    from hykey_lit.fit import run_fit
+
+    class Count(Callback):
+        def __init__(self) -> None:
+            self.train: list[float] = []
+            self.val = 0
+
+        def on_train_batch_end(self, trainer, module, outputs, batch, batch_idx) -> None:  # noqa: ANN001
+            self.train.append(float(outputs["loss"]))
+
+        def on_validation_batch_end(self, *args: object, **kwargs: object) -> None:
+            self.val += 1
+
+    counter = Count()
+    outcome = run_fit(_fit_args(tiny_data, tmp_path, "--trainer.fast_dev_run", "true"), callbacks=[counter],
+                      announce=False)
+    # one training batch with a finite loss and one validation batch, no test after a fast dev run
+    assert len(counter.train) == 1 and all(torch.isfinite(torch.tensor(counter.train)))
+    assert counter.val == 1 and outcome.test_results is None
 
 
 @pytest.mark.slow
@@ -137,7 +157,11 @@ def test_checkpoint_rebuilds_the_module(tiny_data: dict, tmp_path: Path) -> None
     best = sorted((tmp_path / "tiny" / "checkpoints").glob("epoch*.ckpt"))[0]
     module = HyKeyLitModule.from_checkpoint(str(best))
     assert isinstance(module.network, HyKeyNet) and module.network.dim == 8
-    assert (tmp_path / "tiny" / "test_metrics.md").read_text().count("|") > 10
+    table = (tmp_path / "tiny" / "test_metrics.md").read_text()
+    assert "| test/score" in table and f"{results['test/score']:.4f}" in table
+    # the rebuilt module gives the same weights as the checkpoint's state dict
+    state = torch.load(best, weights_only=False)["state_dict"]
+    assert all(torch.equal(v, state[k]) for k, v in module.state_dict().items())
 
 
 def _bf16_rounded(outputs: dict) -> dict:
@@ -238,3 +262,43 @@ def test_resume_from_an_epoch_end_checkpoint_is_exact(tiny_data: dict, tmp_path:
     assert straight["global_step"] == resumed["global_step"] == 4
     for key, value in straight["state_dict"].items():
         assert torch.equal(value, resumed["state_dict"][key]), key
+
+
+@pytest.mark.parametrize("errors, maa10", [([2.0, 4.0, 30.0, 180.0], 0.5), ([180.0] * 4, 0.0)])
+def test_val_score_is_the_mean_of_the_planar_metrics_and_pose_maa(monkeypatch: pytest.MonkeyPatch, errors: list,
+                                                                  maa10: float) -> None:
+    """val/score (the checkpoint monitor) = mean(Rep@3, MS@3, MMA@3, MHA@3, mAA@10), failures counted."""
+    import numpy as np
+
+    from hykey_lit.metrics import PlanarMetrics, PoseMetrics
+
+    module = small_module()
+    monkeypatch.setattr(module, "log_dict", lambda *a, **k: None)
+    planar, pose = PlanarMetrics(), PoseMetrics()
+    result = {"rep": np.full(5, 0.6), "ms": np.full(5, 0.4), "mma": np.full(5, 0.9), "mha": np.full(5, 0.75),
+              "matches": np.array([10]), "corner_error": np.array([1.0])}
+    planar.update_pair(result)
+    pose.update(errors)
+    values = module._log_metrics("val", planar, pose)
+    assert values["val/pose/maa@10"] == maa10
+    assert values["val/score"] == pytest.approx((0.6 + 0.4 + 0.9 + 0.75 + maa10) / 5)
+    planar.update_pair(result)  # without real pairs the score is the planar mean alone
+    assert module._log_metrics("val", planar, PoseMetrics())["val/score"] == pytest.approx((0.6 + 0.4 + 0.9 + 0.75) / 4)
+
+
+@pytest.mark.slow
+def test_a_second_run_under_the_same_name_refuses_or_replaces(tiny_data: dict, tmp_path: Path) -> None:
+    fit_main(_fit_args(tiny_data, tmp_path, "--test", "false"))
+    first = sorted(p.name for p in (tmp_path / "tiny" / "checkpoints").glob("*.ckpt"))
+    with pytest.raises(SystemExit, match="holds an earlier run.*--ckpt_path last.*--overwrite true"):
+        fit_main(_fit_args(tiny_data, tmp_path, "--test", "false"))
+    assert sorted(p.name for p in (tmp_path / "tiny" / "checkpoints").glob("*.ckpt")) == first  # untouched
+    fit_main(_fit_args(tiny_data, tmp_path, "--test", "false", "--overwrite", "true", "--seed_everything", "7"))
+    assert not (tmp_path / "tiny" / "csv" / "metrics.part1.csv").exists()  # nothing of the first run is left
+
+
+def test_an_unwritable_run_folder_is_one_line(tiny_data: dict, tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(SystemExit, match="cannot write the run folder"):
+        fit_main(_fit_args(tiny_data, blocker, "--test", "false"))

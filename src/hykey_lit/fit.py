@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import warnings
@@ -81,6 +82,12 @@ def apply_profile(name: str | None, trainer_config: dict[str, Any]) -> None:
     torch.set_float32_matmul_precision(profile["matmul_precision"])
 
 
+def holds_a_run(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds what a run writes: checkpoints, a CSV log or test metrics."""
+    return (any((run_dir / "checkpoints").glob("*.ckpt")) or (run_dir / "csv" / "metrics.csv").exists()
+            or (run_dir / "test_metrics.json").exists())
+
+
 class HyKeyCLI(LightningCLI):
     """LightningCLI with run folders, W&B + CSV loggers and the checkpoint callbacks built in.
 
@@ -97,6 +104,9 @@ class HyKeyCLI(LightningCLI):
         parser.add_argument("--ckpt_path", default=None,
                             help="resume: a checkpoint path, or 'last' for <run>/checkpoints/last.ckpt")
         parser.add_argument("--test", default=True, type=bool, help="test the best checkpoint after fitting")
+        parser.add_argument("--overwrite", default=False, type=bool,
+                            help="replace an earlier run in <runs_dir>/<run_name>/ (else fit refuses to start there "
+                                 "unless it resumes it with --ckpt_path)")
         parser.add_argument("--checkpoint.save_top_k", default=3, type=int)
         parser.add_argument("--early_stopping_patience", default=None, type=int,
                             help="stop after this many validations without val/score improving")
@@ -120,8 +130,20 @@ class HyKeyCLI(LightningCLI):
 
     def instantiate_trainer(self, **kwargs: Any) -> Trainer:
         run_dir = self.run_dir
-        run_dir.mkdir(parents=True, exist_ok=True)
         cfg = self.config
+        first_process = os.environ.get("LOCAL_RANK", "0") == "0" and os.environ.get("NODE_RANK", "0") == "0"
+        if first_process and not cfg["ckpt_path"] and holds_a_run(run_dir):
+            if not cfg["overwrite"]:
+                raise SystemExit(f"{run_dir} holds an earlier run (checkpoints or logs): resume it with --ckpt_path "
+                                 "last, choose another --run_name, or replace it with --overwrite true")
+            print(f"--overwrite: removing the earlier run in {run_dir}")
+            shutil.rmtree(run_dir)
+        try:
+            run_dir.mkdir(parents=True, exist_ok=True)
+            (run_dir / ".write_test").touch()
+            (run_dir / ".write_test").unlink()
+        except OSError as err:
+            raise SystemExit(f"cannot write the run folder {run_dir}: {err.strerror or err}") from err
         csv_file = run_dir / "csv" / "metrics.csv"
         if cfg["ckpt_path"] and csv_file.exists():
             # Lightning's CSV writer starts metrics.csv afresh: keep the interrupted part beside it

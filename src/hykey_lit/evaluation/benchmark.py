@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,7 @@ from ..metrics.pose import FAILURE_DEG
 from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 from .correspondence import exact_match_precision_recall
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: keyed on the data's files too
 
 
 @dataclass(frozen=True)
@@ -47,8 +48,28 @@ def dataset_roots(root: str | Path) -> dict[str, str]:
     return {"robotic" if robotic else "invivo": str(root)}
 
 
+def data_fingerprint(root: str | Path) -> str:
+    """A digest of every file under the dataset root(s): relative path, size and modification time. A frame
+    rewritten in place (same name) changes it, so the cache never serves predictions of other data."""
+    digest = hashlib.sha1()
+    for base in sorted(dataset_roots(root).values()):
+        stack = [Path(base)]
+        while stack:
+            folder = stack.pop()
+            with os.scandir(folder) as entries:
+                for entry in sorted(entries, key=lambda e: e.name):
+                    if entry.is_dir(follow_symlinks=True):
+                        stack.append(Path(entry.path))
+                    else:
+                        info = entry.stat()
+                        name = os.path.relpath(entry.path, base)
+                        digest.update(f"{name}|{info.st_size}|{info.st_mtime_ns}\n".encode())
+    return digest.hexdigest()[:16]
+
+
 def _cache_key(identity: dict[str, Any], config: EvalConfig) -> str:
-    blob = json.dumps({"detector": identity, "config": asdict(config), "version": CACHE_VERSION}, sort_keys=True)
+    blob = json.dumps({"detector": identity, "config": asdict(config), "version": CACHE_VERSION,
+                       "data": data_fingerprint(config.data)}, sort_keys=True)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 

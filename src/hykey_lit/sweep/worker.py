@@ -103,6 +103,8 @@ class TrialRunner:
         config["wandb"] = wandb
         if (self.root / run_name / "checkpoints" / "last.ckpt").exists():
             config["ckpt_path"] = "last"  # an interrupted earlier attempt: continue it
+        else:
+            config["overwrite"] = True  # an attempt that died before its first checkpoint: start it afresh
         return config
 
     def _run_stage(self, trial: optuna.Trial, config: dict[str, Any], prune: bool) -> dict[str, Any]:
