@@ -302,3 +302,55 @@ def test_an_unwritable_run_folder_is_one_line(tiny_data: dict, tmp_path: Path) -
     blocker.write_text("not a folder")
     with pytest.raises(SystemExit, match="cannot write the run folder"):
         fit_main(_fit_args(tiny_data, blocker, "--test", "false"))
+
+
+@pytest.mark.slow
+def test_bad_checkpoints_are_one_line_naming_the_file(tiny_data: dict, tmp_path: Path) -> None:
+    from hykey_lit.evaluate import main as evaluate_main
+    from hykey_lit.training import CheckpointError, read_checkpoint
+
+    fit_main(_fit_args(tiny_data, tmp_path / "runs", "--test", "false"))
+    good = tmp_path / "runs" / "tiny" / "checkpoints" / "last.ckpt"
+    truncated = tmp_path / "truncated.ckpt"
+    truncated.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    text = tmp_path / "notes.ckpt"
+    text.write_text("not a checkpoint")
+    foreign = tmp_path / "foreign.ckpt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    for path, message in ((truncated, "not a readable PyTorch checkpoint"), (text, "not a readable PyTorch"),
+                          (foreign, "not a checkpoint of python -m hykey_lit.fit"),
+                          (tmp_path / "missing.ckpt", "no such checkpoint file")):
+        with pytest.raises(CheckpointError, match=message):
+            read_checkpoint(path)
+        with pytest.raises(SystemExit, match=f"error: {path}: {message}"):
+            evaluate_main(["--detector", str(path), "--data", str(tiny_data["robotic"]), "--out", str(tmp_path / "e")])
+    edited = torch.load(good, weights_only=False)
+    edited["state_dict"]["network.out_conv.weight"] = torch.zeros(3, 3)
+    bad_weights = tmp_path / "edited.ckpt"
+    torch.save(edited, bad_weights)
+    with pytest.raises(CheckpointError, match="do not fit the network it names"):
+        HyKeyLitModule.from_checkpoint(str(bad_weights))
+    # resuming a run with another network's checkpoint: one line, before Lightning's page of size mismatches
+    with pytest.raises(SystemExit, match="is not this run's"):
+        fit_main(_fit_args(tiny_data, tmp_path / "other", "--test", "false", "--ckpt_path", str(good),
+                           "--model.network.init_args.dim", "16"))
+    with pytest.raises(SystemExit, match="--ckpt_path: .*truncated.ckpt: not a readable"):
+        fit_main(_fit_args(tiny_data, tmp_path / "other", "--test", "false", "--ckpt_path", str(truncated)))
+
+
+def test_checkpoint_writes_are_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A write that fails half way (disk full) leaves no truncated .ckpt that looks loadable: Lightning's
+    checkpoint IO writes through an fsspec transaction (a temporary file, moved into place on success)."""
+    import errno
+
+    import fsspec.implementations.local as local
+    from lightning.fabric.utilities.cloud_io import _atomic_save
+
+    def full_disk(self, data):  # noqa: ANN001, ANN202
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(local.LocalFileOpener, "write", full_disk)
+    target = tmp_path / "last.ckpt"
+    with pytest.raises(OSError, match="No space left"):
+        _atomic_save({"state_dict": {"w": torch.zeros(1000)}}, target)
+    assert not target.exists()

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from .evaluation import EvalConfig, evaluate, make_detector
+from .training import CheckpointError
 
 TABLE_COLUMNS = [("planar/rep_auc", "Rep AUC"), ("planar/ms_auc", "MS AUC"), ("planar/mma_auc", "MMA AUC"),
                  ("planar/mha_auc", "MHA AUC"), ("pose/maa@5", "mAA@5"), ("pose/maa@10", "mAA@10"),
@@ -81,7 +82,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     table: dict[str, dict[str, float]] = {}
     everything = {}
     for spec in specs:
-        detector = make_detector(spec, args.top_k, args.device)
+        try:
+            detector = make_detector(spec, args.top_k, args.device)
+        except CheckpointError as err:
+            raise SystemExit(f"error: {err}") from None
         name = detector.name if detector.name not in table else f"{detector.name}-{len(table)}"
         results = evaluate(detector, config, Path(args.out) / name, args.overwrite, not args.no_figures)
         table[name], everything[name] = results["overall"], results

@@ -31,7 +31,7 @@ from lightning.pytorch.loggers import CSVLogger, WandbLogger
 
 from .cpu_backend.cpu_memory import keep_freed_memory
 from .data import HyKeyDataModule
-from .training import HyKeyLitModule
+from .training import CheckpointError, HyKeyLitModule, network_spec
 
 
 def packaged_config(name: str) -> str:
@@ -236,6 +236,15 @@ def run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None = None
         ckpt_path = str(run_dir / "checkpoints" / "last.ckpt")
         if not Path(ckpt_path).exists():
             raise SystemExit(f"--ckpt_path last: no {ckpt_path} to resume from")
+    if ckpt_path:
+        try:  # one line for a truncated, foreign or other-network checkpoint, before Lightning reads it
+            saved = HyKeyLitModule.from_checkpoint(ckpt_path).hparams["network_spec"]
+        except CheckpointError as err:
+            raise SystemExit(f"--ckpt_path: {err}") from None
+        wanted = network_spec(cli.model.network)
+        if json.dumps(saved, sort_keys=True, default=str) != json.dumps(wanted, sort_keys=True, default=str):
+            raise SystemExit(f"--ckpt_path {ckpt_path}: its network {saved} is not this run's {wanted}; resume with "
+                             "the run's own config, or start from its weights with --model.init_from")
     try:
         cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt_path)
         outcome.epochs_run = cli.trainer.current_epoch

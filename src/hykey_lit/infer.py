@@ -21,6 +21,7 @@ import torch
 from .data import PairDataset, open_scene
 from .evaluation import make_detector
 from .geometry import fundamental_from_pose, sampson_distance, warp_points
+from .training import CheckpointError
 from .viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 
 
@@ -77,7 +78,10 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--out", default="matches.png")
     args = parser.parse_args(argv)
-    detector = make_detector(args.checkpoint or args.detector, args.top_k, args.device)
+    try:
+        detector = make_detector(args.checkpoint or args.detector, args.top_k, args.device)
+    except CheckpointError as err:
+        raise SystemExit(f"error: {err}") from None
     return infer_pair(detector, args.scene, args.index, args.pair, args.step, args.threshold, args.out)
 
 

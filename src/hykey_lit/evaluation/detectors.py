@@ -22,8 +22,6 @@ class LearnedDetector:
         from ..training import HyKeyLitModule
 
         self.path = Path(checkpoint)
-        if not self.path.is_file():
-            raise FileNotFoundError(f"checkpoint not found: {self.path}")
         self.network = HyKeyLitModule.from_checkpoint(str(self.path), map_location=device).network.eval().to(device)
         self.top_k, self.device = top_k, device
         self.name = self.path.parent.parent.name if self.path.parent.name == "checkpoints" else self.path.stem

@@ -1,5 +1,5 @@
 """The LightningModule and its figures."""
 
-from .module import HyKeyLitModule, build_network, network_spec
+from .module import CheckpointError, HyKeyLitModule, build_network, network_spec, read_checkpoint
 
-__all__ = ["HyKeyLitModule", "build_network", "network_spec"]
+__all__ = ["CheckpointError", "HyKeyLitModule", "build_network", "network_spec", "read_checkpoint"]

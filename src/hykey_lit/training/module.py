@@ -7,6 +7,7 @@ import inspect
 import random
 import time
 from collections.abc import Collection
+from pathlib import Path
 from typing import Any
 
 import lightning as L
@@ -18,6 +19,29 @@ from ..geometry import mutual_nearest_matches
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
 from ..metrics import PlanarMetrics, PoseMetrics, pair_pose_error
 from ..models import HyKeyNet
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used; the message names the file and what is wrong."""
+
+
+def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
+                    need_network: bool = True) -> dict[str, Any]:
+    """``torch.load`` of a checkpoint with one clear error for a missing, truncated or foreign file."""
+    p = Path(path)
+    if not p.is_file():
+        raise CheckpointError(f"{p}: no such checkpoint file")
+    try:
+        ckpt = torch.load(p, map_location=map_location, weights_only=False)
+    except Exception as err:  # truncated zip, pickle of something else, a text file...: all unusable here
+        first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        raise CheckpointError(f"{p}: not a readable PyTorch checkpoint (truncated, or another format): "
+                              f"{type(err).__name__}: {first[:200]}") from err
+    if need_network and (not isinstance(ckpt, dict) or "state_dict" not in ckpt
+                         or "network_spec" not in (ckpt.get("hyper_parameters") or {})):
+        raise CheckpointError(f"{p}: not a checkpoint of python -m hykey_lit.fit (it has no state_dict and "
+                              "hyper_parameters.network_spec)")
+    return ckpt
 
 
 def network_spec(network: nn.Module) -> dict[str, Any]:
@@ -116,17 +140,24 @@ class HyKeyLitModule(L.LightningModule):
     @classmethod
     def from_checkpoint(cls, path: str, map_location: str | torch.device = "cpu") -> HyKeyLitModule:
         """Rebuild the module (and its network) from a checkpoint of ``fit``."""
-        ckpt = torch.load(path, map_location=map_location, weights_only=False)
+        ckpt = read_checkpoint(path, map_location)
         hp = dict(ckpt["hyper_parameters"])
         network = build_network(hp.pop("network_spec"))
-        accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "network", "init_from"}
+        accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "network", "init_from", "compile"}
         module = cls(network=network, **{k: v for k, v in hp.items() if k in accepted})
-        module.load_state_dict(ckpt["state_dict"])
+        try:
+            module.load_state_dict(ckpt["state_dict"])
+        except RuntimeError as err:
+            lines = [line.strip() for line in str(err).splitlines()[1:] if line.strip()]
+            raise CheckpointError(f"{path}: its weights do not fit the network it names ({len(lines)} problems, "
+                                  f"first: {lines[0][:200] if lines else err})") from err
         return module
 
     def load_network_weights(self, path: str) -> None:
         """Copy the shape-matching network weights of a checkpoint (missing/extra keys are reported)."""
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+        ckpt = read_checkpoint(path, need_network=False)
+        if not isinstance(ckpt, dict):
+            raise CheckpointError(f"{path}: a checkpoint or a state dict was expected, got a {type(ckpt).__name__}")
         state = {k.removeprefix("network."): v for k, v in ckpt.get("state_dict", ckpt).items()
                  if k.startswith("network.") or "state_dict" not in ckpt}
         own = self.network.state_dict()
