@@ -62,8 +62,8 @@ def test_cli_compare_with_a_checkpoint(tiny_data: dict, tmp_path: Path) -> None:
     ckpt = tmp_path / "runs" / "tiny" / "checkpoints" / "last.ckpt"
     out = evaluate_main(["--compare", str(ckpt), "orb", "--data", str(tiny_data["robotic"]), "--step", "3",
                          "--top-k", "128", "--out", str(tmp_path / "eval"), "--no-figures"])
-    assert set(out) == {"tiny", "orb"}
-    assert "| tiny |" in (tmp_path / "eval" / "compare.md").read_text()
+    assert set(out) == {"tiny-last", "orb"}
+    assert "| tiny-last |" in (tmp_path / "eval" / "compare.md").read_text()
 
 
 def test_exact_matches_from_depth_are_correct_for_true_correspondences(tiny_data: dict) -> None:

@@ -333,3 +333,34 @@ def test_report_metrics_by_catalogue_label_name_both_pose_aucs(tmp_path: Path, t
                                                     "test/pose/auc_1deg@10", "test/planar/h_auc@3", "test/y"]
     with pytest.raises(SweepSpecError, match="unknown metric 'pose AUC'"):
         load_spec(write_sweep(tmp_path, tiny_data, report={"metrics": ["pose AUC"]}))
+
+
+@pytest.mark.slow
+def test_ctrl_c_marks_the_trial_interrupted_at_once_and_a_rerun_queues_it(tmp_path: Path, tiny_data: dict) -> None:
+    """Lightning answers Ctrl-C with sys.exit(1); the trial must still be marked interrupted (FAIL) at once, not
+    left RUNNING until its heartbeat goes stale."""
+    path = write_sweep(tmp_path, tiny_data, grid=GRID_2X2[:1], epochs=200, grace=600)
+    spec = load_spec(path)
+    proc = sweep_process("run", str(path))
+    study = open_study(spec)
+    runs = tmp_path / "runs" / "grid-tiny" / GRID_2X2[0]["name"]
+    _wait_for(lambda: (runs / "checkpoints" / "last.ckpt").exists(), what="a running trial with a checkpoint")
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=60) != 0
+    (trial,) = study.get_trials()
+    assert trial.state == TrialState.FAIL and trial.user_attrs.get("interrupted") is True
+    assert enqueue_grid(open_study(spec), spec) == [GRID_2X2[0]["name"]]  # the next run queues it again
+
+
+def test_bad_cells_are_refused_before_any_trial_starts(tmp_path: Path, tiny_data: dict,
+                                                       capsys: pytest.CaptureFixture) -> None:
+    grid = [GRID_2X2[0], {"name": "typo", "set": {"model.wieghts": {"rp": 0.0}}},
+            {"name": "zero", "set": {"data.frames_per_epoch": 0}}]
+    path = write_sweep(tmp_path, tiny_data, grid=grid)
+    assert sweep_main(["run", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "typo: Group 'model' does not accept option 'wieghts.rp'" in err
+    assert "zero: data.frames_per_epoch: must be > 0, got 0" in err and GRID_2X2[0]["name"] + ":" not in err
+    assert not (tmp_path / "study.db").exists()  # nothing queued, nothing run
+    assert sweep_main(["run", str(write_sweep(tmp_path, tiny_data)), "--set", "trainer.max_epochs=abc"]) == 2
+    assert "trainer.max_epochs" in capsys.readouterr().err

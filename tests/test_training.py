@@ -354,3 +354,26 @@ def test_checkpoint_writes_are_atomic(tmp_path: Path, monkeypatch: pytest.Monkey
     with pytest.raises(OSError, match="No space left"):
         _atomic_save({"state_dict": {"w": torch.zeros(1000)}}, target)
     assert not target.exists()
+
+
+@pytest.mark.parametrize("setting, message", [
+    (("--model.weights", "{pk: 0, rp: 0, rel: 0, desc: 0, epi: 0}"), "model.weights: every loss weight is 0"),
+    (("--model.weights", "{rp: -1}"), "model.weights: weights must be >= 0"),
+    (("--data.frames_per_epoch", "0"), "data.frames_per_epoch: must be > 0"),
+    (("--data.val_frames", "-2"), "data.val_frames: must be > 0"),
+    (("--model.epi_warmup_epochs", "-1"), "model.epi_warmup_epochs: must be >= 0"),
+    (("--model.gt_threshold", "-5"), "model.gt_threshold: must be > 0"),
+])
+def test_settings_that_cannot_be_meant_are_refused_with_their_key(tiny_data: dict, tmp_path: Path,
+                                                                  setting: tuple, message: str) -> None:
+    with pytest.raises(SystemExit, match=f"error: {message}"):
+        fit_main(_fit_args(tiny_data, tmp_path, *setting))
+    assert not (tmp_path / "tiny").exists()  # refused before anything is written
+
+
+def test_evaluate_refuses_a_zero_step(capsys: pytest.CaptureFixture) -> None:
+    from hykey_lit.evaluate import main as evaluate_main
+
+    with pytest.raises(SystemExit):
+        evaluate_main(["--detector", "sift", "--data", ".", "--step", "0"])
+    assert "--step: must be >= 1, got 0" in capsys.readouterr().err

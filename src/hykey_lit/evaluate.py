@@ -19,6 +19,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from .config_checks import positive_int
 from .evaluation import EvalConfig, evaluate, make_detector
 from .training import CheckpointError
 
@@ -68,10 +69,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     group.add_argument("--compare", nargs="+", help="several detectors, one table")
     parser.add_argument("--data", required=True, help="a dataset root (or a folder with robotic/ and invivo/)")
     parser.add_argument("--split", default="test")
-    parser.add_argument("--out", default="eval", help="output folder (one sub-folder per detector)")
-    parser.add_argument("--step", type=int, default=25, help="frame step of real pairs")
-    parser.add_argument("--top-k", type=int, default=1024, help="keypoint budget")
-    parser.add_argument("--max-frames", type=int, default=None, help="at most this many pairs per source")
+    parser.add_argument("--out", default="runs/eval", help="output folder (one sub-folder per detector)")
+    parser.add_argument("--step", type=positive_int, default=25, help="frame step of real pairs")
+    parser.add_argument("--top-k", type=positive_int, default=1024, help="keypoint budget")
+    parser.add_argument("--max-frames", type=positive_int, default=None, help="at most this many pairs per source")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--overwrite", action="store_true", help="recompute cached predictions")
     parser.add_argument("--no-figures", action="store_true")

@@ -14,9 +14,11 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import warnings
+from argparse import ArgumentError
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -29,6 +31,7 @@ from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, Mode
 from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import CSVLogger, WandbLogger
 
+from .config_checks import ConfigError
 from .cpu_backend.cpu_memory import keep_freed_memory
 from .data import HyKeyDataModule
 from .training import CheckpointError, HyKeyLitModule, network_spec
@@ -94,9 +97,19 @@ class HyKeyCLI(LightningCLI):
     ``extra_callbacks`` are added to the trainer's callbacks (the sweeps' pruning callback).
     """
 
-    def __init__(self, *args: Any, extra_callbacks: list[Any] | None = None, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, extra_callbacks: list[Any] | None = None, check_only: bool = False,
+                 **kwargs: Any) -> None:
         self.extra_callbacks = list(extra_callbacks or [])
+        self.check_only = check_only
         super().__init__(*args, **kwargs)
+
+    def instantiate_classes(self) -> None:
+        if not self.check_only:
+            super().instantiate_classes()
+            return
+        # parse and build the model and data module (their constructors check the values), but no trainer: no
+        # run folder, no logger
+        self.config_init = self.parser.instantiate_classes(self.config)
 
     def add_arguments_to_parser(self, parser: Any) -> None:
         parser.add_argument("--run_name", default="demo", help="outputs go to <runs_dir>/<run_name>/")
@@ -212,6 +225,34 @@ def _with_default_config(argv: list[str]) -> list[str]:
     return [packaged_config(a) if i > 0 and argv[i - 1] == "--config" else a for i, a in enumerate(argv)]
 
 
+def _fit_or_interrupt(cli: HyKeyCLI, ckpt_path: str | None) -> None:
+    """``trainer.fit``; Lightning answers Ctrl-C with ``sys.exit(1)`` and leaves SIGINT ignored: here the default
+    handler comes back and a ``KeyboardInterrupt`` goes up, so that callers (a sweep worker) see an interrupt."""
+    try:
+        cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt_path)
+    except SystemExit:
+        if cli.trainer.interrupted:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            raise KeyboardInterrupt("training interrupted") from None
+        raise
+
+
+def check_config(args: list[str] | dict[str, Any]) -> None:
+    """Parse a run's config and build its model and data module without running anything; a bad key or value
+    raises ``ConfigError`` with the message (nothing is written)."""
+    cli_args = args if isinstance(args, dict) else _with_default_config(list(args))
+    warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
+    try:
+        HyKeyCLI(HyKeyLitModule, HyKeyDataModule, run=False, args=cli_args, check_only=True,
+                 parser_kwargs={"prog": "python -m hykey_lit.fit", "exit_on_error": False})
+    except ConfigError:
+        raise
+    except (ArgumentError, TypeError, ValueError) as err:
+        raise ConfigError(" ".join(str(err).split())[:1000]) from err
+    except SystemExit as err:  # jsonargparse printed the reason to stderr
+        raise ConfigError(f"the config does not parse (exit {err.code}; the reason is printed above)") from err
+
+
 def run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None = None,
             announce: bool = True) -> FitOutcome:
     """One run: fit, then test the best checkpoint. ``args`` is a command line (the demo config is prepended
@@ -222,8 +263,12 @@ def run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None = None
         cli_args = _with_default_config(list(args))
     # the command line is passed on as ``args`` (with the default config prepended): that is intended here
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
-    cli = HyKeyCLI(HyKeyLitModule, HyKeyDataModule, run=False, args=cli_args, save_config_kwargs={"overwrite": True},
-                   parser_kwargs={"prog": "python -m hykey_lit.fit"}, extra_callbacks=callbacks)
+    try:
+        cli = HyKeyCLI(HyKeyLitModule, HyKeyDataModule, run=False, args=cli_args,
+                       save_config_kwargs={"overwrite": True}, parser_kwargs={"prog": "python -m hykey_lit.fit"},
+                       extra_callbacks=callbacks)
+    except ConfigError as err:  # a setting that cannot be meant: one line naming its key
+        raise SystemExit(f"error: {err}") from None
     run_dir = cli.run_dir
     config = json.loads(json.dumps(cli.config.as_dict(), default=str))
     outcome = FitOutcome(run_dir=run_dir, config=config)
@@ -246,7 +291,7 @@ def run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None = None
             raise SystemExit(f"--ckpt_path {ckpt_path}: its network {saved} is not this run's {wanted}; resume with "
                              "the run's own config, or start from its weights with --model.init_from")
     try:
-        cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt_path)
+        _fit_or_interrupt(cli, ckpt_path)
         outcome.epochs_run = cli.trainer.current_epoch
         callback = cli.trainer.checkpoint_callback
         if callback is not None and callback.best_model_path:
@@ -285,4 +330,8 @@ def main(args: list[str] | None = None) -> dict[str, float] | None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:
+        print("\ninterrupted: resume with --ckpt_path last", file=sys.stderr)
+        sys.exit(130)

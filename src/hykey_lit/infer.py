@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .config_checks import positive_int
 from .data import PairDataset, open_scene
 from .evaluation import make_detector
 from .geometry import fundamental_from_pose, sampson_distance, warp_points
@@ -72,9 +73,9 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--scene", required=True, help="a scene folder")
     parser.add_argument("--index", type=int, default=0, help="position of the frame in the scene")
     parser.add_argument("--pair", choices=["planar", "real"], default="planar")
-    parser.add_argument("--step", type=int, default=25, help="frame step of a real pair")
+    parser.add_argument("--step", type=positive_int, default=25, help="frame step of a real pair")
     parser.add_argument("--threshold", type=float, default=3.0, help="px: a planar match is correct within it")
-    parser.add_argument("--top-k", type=int, default=1024)
+    parser.add_argument("--top-k", type=positive_int, default=1024)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--out", default="matches.png")
     args = parser.parse_args(argv)

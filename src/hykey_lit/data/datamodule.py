@@ -11,6 +11,8 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
+from .. import config_checks as checks
+from ..config_checks import ConfigError
 from .datasets import InVivoDataset, PairConcat, PairDataset, RoboticDataset, collate_pairs
 from .errors import SceneError
 from .normalisation import load_band_stats
@@ -82,7 +84,16 @@ class HyKeyDataModule(L.LightningDataModule):
             robotic_root = str(self._synthetic_dir / "robotic")
             invivo_root = str(self._synthetic_dir / "invivo")
         if not 0.0 <= invivo_fraction <= 1.0:
-            raise ValueError(f"invivo_fraction must be in [0, 1], got {invivo_fraction}")
+            raise ConfigError(f"data.invivo_fraction: must be in [0, 1], got {invivo_fraction}")
+        for key, value in (("batch_size", batch_size), ("frames_per_epoch", frames_per_epoch),
+                           ("partner_stride", partner_stride), ("partner_max_offset", partner_max_offset),
+                           ("eval_partner_offset", eval_partner_offset)):
+            checks.positive(f"data.{key}", value)
+        for key, value in (("val_frames", val_frames), ("test_frames", test_frames),
+                           ("val_batch_size", val_batch_size)):
+            checks.positive(f"data.{key}", value, allow_none=True)
+        checks.non_negative("data.augment_strength", augment_strength)
+        checks.non_negative("data.num_workers", num_workers)
         self.save_hyperparameters()
         self.roots = {name: Path(root) for name, root in (("invivo", invivo_root), ("robotic", robotic_root))
                       if root is not None}

@@ -24,7 +24,9 @@ class LearnedDetector:
         self.path = Path(checkpoint)
         self.network = HyKeyLitModule.from_checkpoint(str(self.path), map_location=device).network.eval().to(device)
         self.top_k, self.device = top_k, device
-        self.name = self.path.parent.parent.name if self.path.parent.name == "checkpoints" else self.path.stem
+        # run name and checkpoint name: two checkpoints of one run are told apart in a comparison
+        run = self.path.parent.parent.name if self.path.parent.name == "checkpoints" else None
+        self.name = f"{run}-{self.path.stem}" if run else self.path.stem
 
     def identity(self) -> dict[str, Any]:
         digest = hashlib.sha1(self.path.read_bytes()).hexdigest()[:16]

@@ -16,7 +16,9 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
+from ..config_checks import ConfigError
 from .spec import SCALES, SweepSpec, SweepSpecError, load_spec
 from .study import enqueue_grid, open_study
 from .trial_config import parse_sets, trial_config
@@ -96,6 +98,22 @@ def _visible_gpus() -> list[str]:
         return []
 
 
+def config_problems(spec: SweepSpec, scale: str | None, sets: dict[str, Any]) -> list[str]:
+    """Each grid cell's (and stage's) config, or the search's base config, parsed and built without running:
+    one line per cell that would fail."""
+    from ..fit import check_config
+
+    stages = [(c.name, dict(c.overrides)) for c in spec.cells]
+    stages += [(f"{c.name} (then)", {**c.overrides, **c.then}) for c in spec.cells if c.then is not None]
+    problems = []
+    for name, overrides in stages or [("the base config", {})]:
+        try:
+            check_config(trial_config(spec, scale, overrides, sets))
+        except ConfigError as err:
+            problems.append(f"{spec.path}: {name}: {err}")
+    return problems
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -124,7 +142,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "worker":
         work(spec, args.scale, args.storage, sets, args.max_trials)
         return 0
-    # run: the study and its queue exist before any worker starts
+    # run: every cell's config is checked before anything is queued or run
+    problems = config_problems(spec, args.scale, sets)
+    if problems:
+        print("error: " + "\n       ".join(problems), file=sys.stderr)
+        return 2
+    # the study and its queue exist before any worker starts
     study = open_study(spec, args.scale, args.storage)
     if spec.is_grid:
         queued = enqueue_grid(study, spec, retry_failed=args.retry_failed)

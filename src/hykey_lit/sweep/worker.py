@@ -163,6 +163,10 @@ class TrialRunner:
         except KeyboardInterrupt:
             trial.set_user_attr(INTERRUPTED, True)
             raise
+        except SystemExit as err:  # a parse error of the trial's config (jsonargparse exits): a failed trial
+            message = f"the trial's config was refused (exit {err.code}): {err}"
+            trial.set_user_attr(ERROR, message[:2000])
+            raise RuntimeError(message) from None
         except Exception as err:
             # the message in the study (sweep status shows it), the traceback in the worker's log
             trial.set_user_attr(ERROR, f"{type(err).__name__}: {err}"[:2000])

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from .. import config_checks as checks
 from ..geometry import mutual_nearest_matches
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
 from ..metrics import PlanarMetrics, PoseMetrics, pair_pose_error
@@ -121,6 +122,15 @@ class HyKeyLitModule(L.LightningModule):
         if unknown:
             raise ValueError(f"unknown loss terms {sorted(unknown)}; the terms are {sorted(LOSS_TERMS)}")
         self.weights = {**PAPER_WEIGHTS, **(weights or {})}
+        checks.loss_weights("model.weights", self.weights)
+        checks.non_negative("model.epi_warmup_epochs", epi_warmup_epochs, allow_none=True)
+        checks.non_negative("model.epi_ramp_epochs", epi_ramp_epochs)
+        for key, value in (("top_k", top_k), ("eval_top_k", eval_top_k), ("gt_threshold", gt_threshold),
+                           ("lr", lr), ("max_nonfinite_in_a_row", max_nonfinite_in_a_row)):
+            checks.positive(f"model.{key}", value)
+        for key, value in (("weight_decay", weight_decay), ("warmup_steps", warmup_steps),
+                           ("image_log_every_n_steps", image_log_every_n_steps)):
+            checks.non_negative(f"model.{key}", value)
         self.schedule = EpipolarSchedule(self.weights["epi"], epi_warmup_epochs, epi_ramp_epochs)
         self.terms = nn.ModuleDict({name: cls() for name, cls in LOSS_TERMS.items()})
         self.save_hyperparameters(ignore=["network"])
