@@ -141,7 +141,7 @@ def test_table_shows_missing_and_nan_as_dashes_and_never_bold() -> None:
 
 def test_the_cache_never_serves_predictions_of_changed_data(tiny_data: dict, tmp_path: Path,
                                                              monkeypatch: pytest.MonkeyPatch) -> None:
-    """The cache is keyed on the data's files: after the test frames are zeroed in place it recomputes."""
+    """The cache is keyed on the data's files: after the test frames are rewritten in place it recomputes."""
     import shutil
 
     root = tmp_path / "data"
@@ -151,7 +151,7 @@ def test_the_cache_never_serves_predictions_of_changed_data(tiny_data: dict, tmp
     evaluate(detector, config, tmp_path / "out", figures=False, progress=False)
     for scene in (root / "splits" / "test.yaml").read_text().split():
         for frame in (root / scene.strip("- ")).glob("HSI/*.npy"):
-            np.save(frame, np.zeros_like(np.load(frame)))
+            np.save(frame, np.load(frame) // 2)  # same name, same size: other counts
     monkeypatch.setattr(detector, "detect", lambda cubes: (_ for _ in ()).throw(AssertionError("recomputed")))
     with pytest.raises(AssertionError, match="recomputed"):
         evaluate(detector, config, tmp_path / "out", figures=False, progress=False)

@@ -177,3 +177,118 @@ def test_missing_depth_map_for_a_frame(tmp_path: Path) -> None:
     (scene_dir / "depth" / "00000001.npy").unlink()
     with pytest.raises(SceneError, match="depth"):
         open_scene(scene_dir)
+
+
+# -- certainly wrong data is refused, naming the file (issue: nothing wrong goes through silently) -------------
+def _calibration(scene: Path, k: list) -> Path:
+    from hykey_lit.data import CameraCalibration, write_calibration
+
+    path = scene.parent / "calibration" / "HSI" / "calibration_data.xml"
+    write_calibration(path, CameraCalibration(camera_matrix=np.array(k, dtype=np.float64)))
+    return path
+
+
+def _frame(scene: Path, values: np.ndarray, name: str = "00000002.npy") -> None:
+    np.save(scene / "HSI" / name, values)
+
+
+def _swap_references(scene: Path) -> None:
+    white, dark = next(scene.glob("white_*.npy")), next(scene.glob("dark_*.npy"))
+    white_frame, dark_frame = np.load(white), np.load(dark)
+    np.save(white, dark_frame)
+    np.save(dark, white_frame)
+
+
+def _fifo_frame(scene: Path) -> None:
+    import os
+
+    (scene / "HSI" / "00000002.npy").unlink()
+    os.mkfifo(scene / "HSI" / "00000002.npy")  # reading it would block forever
+
+
+MOSAIC_SHAPE = (128, 192)
+REFUSALS = {
+    "singular_K": (lambda s: _calibration(s, [[50, 0, 20], [0, 50, 15], [0, 0, 0]]), "calibration_data.xml",
+                   "singular"),
+    "negative_focal": (lambda s: _calibration(s, [[-50, 0, 20], [0, 50, 15], [0, 0, 1]]), "calibration_data.xml",
+                       "fx and fy must be > 0"),
+    "mosaic_intrinsics": (lambda s: _calibration(s, [[200, 0, 126], [0, 200, 60], [0, 0, 1]]),
+                          "calibration_data.xml", "principal point .* outside the 48x32 cube"),
+    "swapped_references": (lambda s: _swap_references(s), "white_", "swapped"),
+    "zero_white": (lambda s: np.save(next(s.glob("white_*.npy")), np.zeros(MOSAIC_SHAPE, np.uint16)), "white_",
+                   "all-zero"),
+    "zero_exposure": (lambda s: next(s.glob("white_*.npy")).rename(s / "white_0_ref.npy")
+                      and next(s.glob("dark_*.npy")).rename(s / "dark_0_ref.npy"), "white_0_ref.npy", "must be > 0"),
+    "all_zero_frame": (lambda s: _frame(s, np.zeros(MOSAIC_SHAPE, np.uint16)), "00000002.npy", "all-zero"),
+    "uint8_frame": (lambda s: _frame(s, np.full(MOSAIC_SHAPE, 100, np.uint8)), "00000002.npy", "uint8"),
+    "negative_frame": (lambda s: _frame(s, np.full(MOSAIC_SHAPE, -3.0, np.float32)), "00000002.npy", "negative"),
+    "twelve_bit_frame": (lambda s: _frame(s, np.full(MOSAIC_SHAPE, 3000, np.uint16)), "00000002.npy",
+                         "above 10 bits"),
+    "reflectance_frame": (lambda s: _frame(s, np.full(MOSAIC_SHAPE, 0.4, np.float32)), "00000002.npy",
+                          "reflectance or normalised"),
+    "duplicate_log_row": (lambda s: (s / "frame_log.csv").write_text(
+        (s / "frame_log.csv").read_text() + (s / "frame_log.csv").read_text().splitlines()[1] + "\n"),
+        "frame_log.csv", "appears twice"),
+    "upper_case_extension": (lambda s: (s / "HSI" / "00000004.npy").rename(s / "HSI" / "00000004.NPY"),
+                             "00000004.NPY", "lower-case .npy"),
+    "npz_as_npy": (lambda s: np.savez(s / "HSI" / "00000002.npz", a=np.ones(3))
+                   or (s / "HSI" / "00000002.npz").rename(s / "HSI" / "00000002.npy"), "00000002.npy", ".npz archive"),
+    "fifo_frame": (lambda s: _fifo_frame(s), "00000002.npy", "not a regular file"),
+}
+
+
+@pytest.mark.parametrize("how", sorted(REFUSALS))
+def test_certainly_wrong_data_is_refused_naming_the_file(robotic_root: Path, how: str) -> None:
+    scene_dir = robotic_root / SCENE
+    damage, name, message = REFUSALS[how]
+    damage(scene_dir)
+    with pytest.raises(SceneError, match=message) as info:
+        open_scene(scene_dir)
+    assert name in str(info.value), str(info.value)
+
+
+def test_band_stats_with_lo_above_hi_are_refused(tmp_path: Path) -> None:
+    from hykey_lit.data import BandStats, load_band_stats, save_band_stats
+
+    lo, hi = np.full(16, 10.0), np.full(16, 500.0)
+    hi[3] = 5.0
+    save_band_stats(tmp_path / "stats.npz", raw=BandStats(lo, hi))
+    with pytest.raises(SceneError, match="stats.npz.*lo >= hi for 1 band.*band 3"):
+        load_band_stats(tmp_path / "stats.npz")
+
+
+def test_unreadable_split_and_calibration_files_name_the_file(robotic_root: Path) -> None:
+    import os
+
+    from hykey_lit.data import read_split
+
+    if os.geteuid() == 0:  # root reads anything: make the files unreadable another way
+        split = robotic_root / "splits" / "test.yaml"
+        split.unlink()
+        split.mkdir()
+        with pytest.raises(SceneError, match="test.yaml"):
+            read_split(split)
+    else:
+        split = robotic_root / "splits" / "test.yaml"
+        split.chmod(0)
+        with pytest.raises(SceneError, match="test.yaml: unreadable"):
+            read_split(split)
+    (robotic_root / "splits" / "empty.yaml").write_text("")
+    assert read_split(robotic_root / "splits" / "empty.yaml") == []  # an empty split file is an empty split
+
+
+def test_saturated_and_motionless_scenes_are_warned_about_once(robotic_root: Path) -> None:
+    from hykey_lit.data.poses import read_poses, write_poses
+
+    scene_dir = robotic_root / SCENE
+    frame = np.full(MOSAIC_SHAPE, 1023, np.uint16)
+    frame[:, :100] = 400  # 48% saturated
+    _frame(scene_dir, frame)
+    poses = read_poses(scene_dir / "hsi_poses.csv")
+    first = next(iter(poses.values()))
+    write_poses(scene_dir / "hsi_poses.csv", {k: first for k in poses})
+    with pytest.warns(UserWarning) as record:
+        open_scene(scene_dir)
+    messages = [str(w.message) for w in record]
+    assert any("00000002.npy" in m and "saturated" in m for m in messages)
+    assert any("hsi_poses.csv" in m and "never moves" in m for m in messages)

@@ -35,6 +35,11 @@ def read_calibration(path: str | Path) -> CameraCalibration:
     if not path.is_file():
         raise SceneError(path, "calibration file not found")
     try:
+        with open(path, "rb") as f:  # OpenCV's own error for an unreadable file names no file
+            f.read(1)
+    except OSError as exc:
+        raise SceneError(path, f"unreadable ({exc.strerror or exc})") from exc
+    try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as exc:  # OpenCV's Python binding raises SystemError for some parse errors
         raise SceneError(path, f"not a readable OpenCV FileStorage XML ({str(exc).strip()[:200]})") from exc

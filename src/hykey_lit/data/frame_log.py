@@ -19,9 +19,12 @@ def read_exposures(path: str | Path) -> dict[int, float]:
     out = {}
     for line, row in enumerate(rows, start=2):
         try:
-            out[int(row["frame_id"])] = float(row["camera_exposure_hsi"])
+            frame_id, exposure = int(row["frame_id"]), float(row["camera_exposure_hsi"])
         except (TypeError, ValueError) as exc:
             raise SceneError(path, f"line {line}: not a number ({exc})") from exc
+        if frame_id in out:
+            raise SceneError(path, f"line {line}: frame_id {frame_id} appears twice")
+        out[frame_id] = exposure
     return out
 
 

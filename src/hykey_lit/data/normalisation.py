@@ -61,6 +61,10 @@ def load_band_stats(path: str | Path | None = None, radiometric: bool = False) -
         raise SceneError(path, f"unreadable band stats ({exc})") from exc
     if lo.shape != hi.shape or lo.ndim != 1:
         raise SceneError(path, f"band stats lo/hi must be two (C,) arrays, got {lo.shape} and {hi.shape}")
+    bad = np.flatnonzero(~(lo < hi))
+    if bad.size:
+        b = int(bad[0])
+        raise SceneError(path, f"{key}: lo >= hi for {bad.size} band(s), first band {b} ({lo[b]:g} >= {hi[b]:g})")
     return BandStats(lo, hi)
 
 

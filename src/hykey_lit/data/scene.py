@@ -18,6 +18,7 @@ import torch
 
 from .bands import MOSAIC, N_BANDS
 from .calibration import HSI_CALIBRATION, CameraCalibration, read_calibration
+from .checks import check_counts, check_intrinsics, check_poses_move, check_references
 from .demosaic import demosaic
 from .errors import SceneError
 from .frame_log import read_exposures
@@ -94,6 +95,7 @@ class Scene:
         """Frame ``i`` demosaiced (or read as a cube), in counts (or reflectance with radiometric on)."""
         path = self.frame_path(i)
         frame = load_frame(path, self.frame_shape)
+        check_counts(path, frame)
         cube = self._as_cube(frame)
         if self.radiometric:
             cube = self._calibrate(cube, self.frame_ids[i])
@@ -160,12 +162,16 @@ class Scene:
 
 def load_frame(path: Path, expected_shape: tuple[int, ...] | None = None) -> np.ndarray:
     """Read one ``.npy`` frame, raising SceneError for an unreadable file, a wrong shape or NaNs."""
+    _check_regular(path)
     try:
         frame = np.load(path, allow_pickle=False)
     except FileNotFoundError as exc:
         raise SceneError(path, "file not found") from exc
     except (OSError, ValueError, EOFError) as exc:
         raise SceneError(path, f"unreadable .npy file ({exc})") from exc
+    if not isinstance(frame, np.ndarray):  # np.load of an .npz archive
+        frame.close()
+        raise SceneError(path, "an .npz archive under a .npy name: one array per .npy file is expected")
     if expected_shape is not None and tuple(frame.shape) != tuple(expected_shape):
         raise SceneError(path, f"shape {tuple(frame.shape)}, expected {tuple(expected_shape)} like the scene's "
                                "other frames")
@@ -180,11 +186,21 @@ def _check_dtype(path: Path, dtype: np.dtype) -> None:
         raise SceneError(path, f"dtype {dtype} is not a numeric image type (expected uint16 counts or float)")
 
 
+def _check_regular(path: Path) -> None:
+    """A FIFO or device under a frame's name would block the reader forever."""
+    if path.exists() and not path.is_file():
+        raise SceneError(path, "not a regular file (a FIFO, socket or device?)")
+
+
 def _frame_header(path: Path) -> tuple[tuple[int, ...], np.dtype]:
+    _check_regular(path)
     try:
         frame = np.load(path, mmap_mode="r", allow_pickle=False)
     except (OSError, ValueError, EOFError) as exc:
         raise SceneError(path, f"unreadable .npy file ({exc})") from exc
+    if not isinstance(frame, np.ndarray):
+        frame.close()
+        raise SceneError(path, "an .npz archive under a .npy name: one array per .npy file is expected")
     return tuple(frame.shape), frame.dtype
 
 
@@ -257,6 +273,9 @@ def open_scene(
     if not hsi.is_dir():
         raise SceneError(hsi, "no HSI/ folder of frames")
     files = sorted(hsi.glob("*.npy"))
+    other_case = sorted(f.name for f in hsi.iterdir() if f.suffix.lower() == ".npy" and f.suffix != ".npy")
+    if other_case:
+        raise SceneError(hsi / other_case[0], "frame files end in lower-case .npy (this one would be left out)")
     strays = [f.name for f in files if not FRAME_NAME.match(f.name)]
     if strays:
         raise SceneError(hsi / strays[0], "frame files must be named by an 8-digit frame id (00000042.npy)")
@@ -277,7 +296,7 @@ def open_scene(
         check_values = total <= VALUE_SCAN_LIMIT_BYTES
     if check_values:
         for f in files:
-            load_frame(f, shape)
+            check_counts(f, load_frame(f, shape))
 
     white = _find_reference(path, "white", required=robotic or radiometric)
     dark = _find_reference(path, "dark", required=robotic or radiometric or white is not None)
@@ -291,8 +310,11 @@ def open_scene(
             if ref_shape != shape:
                 raise SceneError(ref.path, f"shape {ref_shape}, expected {shape} like the frames")
             _check_dtype(ref.path, ref_dtype)
-            if check_values:
-                load_frame(ref.path, shape)
+        if white.exposure <= 0:
+            raise SceneError(white.path, f"exposure {white.exposure:g} µs in the name: must be > 0")
+        white_frame, dark_frame = load_frame(white.path, shape), load_frame(dark.path, shape)
+        check_counts(white.path, white_frame, reference=True)
+        check_references(white.path, white_frame, dark_frame)
 
     exposures = None
     log = path / "frame_log.csv"
@@ -300,6 +322,10 @@ def open_scene(
         exposures = read_exposures(log)
     elif robotic or radiometric:
         raise SceneError(log, "missing (needed for exposures)")
+    if exposures is not None:
+        bad = [fid for fid, e in exposures.items() if not e > 0]
+        if bad:
+            raise SceneError(log, f"camera_exposure_hsi of frame {bad[0]} is {exposures[bad[0]]:g} µs: must be > 0")
     if radiometric:
         assert exposures is not None
         missing = [fid for fid in frame_ids if fid not in exposures]
@@ -315,12 +341,15 @@ def open_scene(
         missing = [fid for fid in frame_ids if fid not in poses]
         if missing:
             raise SceneError(pose_file, f"no pose for frame {missing[0]}")
+        check_poses_move(pose_file, {fid: poses[fid] for fid in frame_ids})
 
     calib_dir = Path(calibration_dir) if calibration_dir is not None else path.parent / "calibration"
     calib_file = calib_dir / HSI_CALIBRATION
     calibration = None
     if calib_file.exists() or robotic:
         calibration = read_calibration(calib_file)
+        cube_size = (shape[0] // MOSAIC, shape[1] // MOSAIC) if len(shape) == 2 else (shape[0], shape[1])
+        check_intrinsics(calib_file, calibration.camera_matrix, cube_size)
 
     has_depth = (path / "depth").is_dir()
     if has_depth:

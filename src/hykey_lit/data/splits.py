@@ -18,8 +18,12 @@ def read_split(path: str | Path) -> list[str]:
         raise SceneError(path, "split file not found")
     try:
         content = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise SceneError(path, f"unreadable ({exc.strerror or exc})") from exc
     except yaml.YAMLError as exc:
-        raise SceneError(path, f"not valid YAML ({exc})") from exc
+        raise SceneError(path, f"not valid YAML ({' '.join(str(exc).split())[:200]})") from exc
+    if content is None:  # an empty file: an empty split
+        return []
     if isinstance(content, dict):
         content = content.get("scenes")
     if not isinstance(content, list) or not all(isinstance(s, str) for s in content):
