@@ -155,3 +155,17 @@ def test_the_cache_never_serves_predictions_of_changed_data(tiny_data: dict, tmp
     monkeypatch.setattr(detector, "detect", lambda cubes: (_ for _ in ()).throw(AssertionError("recomputed")))
     with pytest.raises(AssertionError, match="recomputed"):
         evaluate(detector, config, tmp_path / "out", figures=False, progress=False)
+
+
+def test_only_the_split_a_command_reads_must_exist(tiny_data: dict, tmp_path: Path) -> None:
+    import shutil
+
+    root = tmp_path / "data"
+    shutil.copytree(tiny_data["invivo"], root)
+    for name in ("train", "val"):
+        (root / "splits" / f"{name}.yaml").unlink()
+    out = evaluate_main(["--detector", "sift", "--data", str(root), "--split", "test", "--top-k", "64",
+                         "--max-frames", "2", "--out", str(tmp_path / "eval"), "--no-figures"])
+    assert out["sift"]["overall"]["planar/pairs"] == 2
+    with pytest.raises(SystemExit, match="error: .*splits/nosuch.yaml: split file not found"):
+        evaluate_main(["--detector", "sift", "--data", str(root), "--split", "nosuch", "--out", str(tmp_path / "e")])

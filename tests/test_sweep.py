@@ -364,3 +364,25 @@ def test_bad_cells_are_refused_before_any_trial_starts(tmp_path: Path, tiny_data
     assert not (tmp_path / "study.db").exists()  # nothing queued, nothing run
     assert sweep_main(["run", str(write_sweep(tmp_path, tiny_data)), "--set", "trainer.max_epochs=abc"]) == 2
     assert "trainer.max_epochs" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra, message", [
+    ({"budget": 5}, "budget: a mapping is expected"),
+    ({"heartbeat": {"interval": "abc"}}, "heartbeat.interval: a whole number is expected, got 'abc'"),
+    ({"max_retry": -1}, "max_retry >= 0"),
+    ({"report": {"metrics": [{"label": "x"}]}}, "needs a label and a key"),
+])
+def test_sweep_file_errors_name_the_key(tmp_path: Path, tiny_data: dict, extra: dict, message: str) -> None:
+    with pytest.raises(SweepSpecError, match=message):
+        load_spec(write_sweep(tmp_path, tiny_data, **extra))
+
+
+def test_storage_and_set_errors_are_one_line(tmp_path: Path, tiny_data: dict,
+                                             capsys: pytest.CaptureFixture) -> None:
+    path = write_sweep(tmp_path, tiny_data)
+    assert sweep_main(["status", str(path)]) == 0  # a study that never ran: said so, no database created
+    assert "no study yet" in capsys.readouterr().out and not (tmp_path / "study.db").exists()
+    assert sweep_main(["run", str(path), "--set", "a=[1"]) == 2
+    assert "--set 'a=[1': the value is not valid YAML" in capsys.readouterr().err
+    assert sweep_main(["run", str(path), "--storage", "sqlite:////proc/no/such.db"]) == 2
+    assert "error: the study storage cannot be opened" in capsys.readouterr().err

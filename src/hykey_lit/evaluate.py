@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from .config_checks import positive_int
+from .data import SceneError
 from .evaluation import EvalConfig, evaluate, make_detector
 from .training import CheckpointError
 
@@ -88,7 +89,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         except CheckpointError as err:
             raise SystemExit(f"error: {err}") from None
         name = detector.name if detector.name not in table else f"{detector.name}-{len(table)}"
-        results = evaluate(detector, config, Path(args.out) / name, args.overwrite, not args.no_figures)
+        try:
+            results = evaluate(detector, config, Path(args.out) / name, args.overwrite, not args.no_figures)
+        except SceneError as err:  # the data: one line naming the file
+            raise SystemExit(f"error: {err}") from None
         table[name], everything[name] = results["overall"], results
         print(f"\n{name}: per scene")
         print(format_table({scene: m for scene, m in results["scenes"].items()}, markdown=False))

@@ -116,7 +116,7 @@ class HyKeyDataModule(L.LightningDataModule):
         if key not in self._scenes:
             self.prepare_data()
             root = self.roots[source]
-            names = read_splits(root, self.hparams.splits_dir)[split]
+            names = read_splits(root, self.hparams.splits_dir, needed=split)[split]
             stats = load_band_stats(self.hparams.band_stats, self.hparams.radiometric)
             kind = "robotic" if source == "robotic" else "invivo"
             missing = [n for n in names if not (root / n).is_dir()]

@@ -31,10 +31,14 @@ def read_split(path: str | Path) -> list[str]:
     return content
 
 
-def read_splits(root: str | Path, splits_dir: str | Path = "splits") -> dict[str, list[str]]:
-    """``<root>/<splits_dir>/{train,val,test}.yaml``; a scene in two splits is an error."""
+def read_splits(root: str | Path, splits_dir: str | Path = "splits",
+                needed: str | tuple[str, ...] = SPLITS) -> dict[str, list[str]]:
+    """``<root>/<splits_dir>/<split>.yaml`` for the ``needed`` splits (each must exist) and any other of
+    train/val/test that exists; a scene in two splits is an error."""
     folder = Path(root) / splits_dir
-    splits = {name: read_split(folder / f"{name}.yaml") for name in SPLITS}
+    needed = (needed,) if isinstance(needed, str) else tuple(needed)
+    names = list(dict.fromkeys([*needed, *(s for s in SPLITS if (folder / f"{s}.yaml").exists())]))
+    splits = {name: read_split(folder / f"{name}.yaml") for name in names}
     seen: dict[str, str] = {}
     for name, scenes in splits.items():
         for scene in scenes:

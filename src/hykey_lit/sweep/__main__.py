@@ -115,6 +115,21 @@ def config_problems(spec: SweepSpec, scale: str | None, sets: dict[str, Any]) ->
 
 
 def main(argv: list[str] | None = None) -> int:
+    import sqlalchemy.exc
+
+    try:
+        return _main(argv)
+    except (sqlalchemy.exc.SQLAlchemyError, OSError) as err:  # a storage that cannot be reached or written
+        reason = " ".join(str(getattr(err, "orig", None) or err).split())[:300]
+        print(f"error: the study storage cannot be opened: {reason}", file=sys.stderr)
+        return 2
+
+
+def _sqlite_file(url: str) -> Path | None:
+    return Path(url[len("sqlite:///"):]) if url.startswith("sqlite:///") else None
+
+
+def _main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         spec = load_spec(args.file)
@@ -129,6 +144,11 @@ def main(argv: list[str] | None = None) -> int:
         import optuna
 
         optuna.logging.set_verbosity(optuna.logging.WARNING)  # no "Using an existing study" line
+    if args.command in ("status", "report"):
+        db = _sqlite_file(args.storage or spec.storage)
+        if db is not None and not db.exists():  # read-only commands never create a study's database
+            print(f"{spec.name}: no study yet ({db} does not exist; `sweep run` creates it)")
+            return 0
     if args.command == "status":
         print(status_text(spec, open_study(spec, args.scale, args.storage)))
         return 0

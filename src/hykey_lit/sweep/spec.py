@@ -200,11 +200,17 @@ def load_spec(path: str | Path) -> SweepSpec:
                     raise _fail(path, f"search.{key}: needs low < high")
                 params.append(Param(key, p["type"], float(p["low"]), float(p["high"]), bool(p.get("log", False))))
 
-    budget = raw.get("budget") or {}
-    trials = int(budget.get("trials", len(cells) if cells else 20))
+    budget = _mapping(path, "budget", raw.get("budget"))
+    trials = _integer(path, "budget.trials", budget.get("trials", len(cells) if cells else 20))
     if trials < 1:
         raise _fail(path, "budget.trials must be >= 1")
-    heartbeat = raw.get("heartbeat") or {}
+    heartbeat = _mapping(path, "heartbeat", raw.get("heartbeat"))
+    interval = _integer(path, "heartbeat.interval", heartbeat.get("interval", 30))
+    grace = _integer(path, "heartbeat.grace", heartbeat.get("grace", 90))
+    max_retry = _integer(path, "max_retry", raw.get("max_retry", 2))
+    if interval < 1 or grace < 1 or max_retry < 0:
+        raise _fail(path, "heartbeat.interval and heartbeat.grace must be >= 1 s, max_retry >= 0; got "
+                          f"{interval}, {grace}, {max_retry}")
     report = raw.get("report") or {}
     layout = str(report.get("layout", "terms" if cells else "params"))
     if layout not in REPORT_LAYOUTS:
@@ -220,8 +226,8 @@ def load_spec(path: str | Path) -> SweepSpec:
         runs_dir=str(raw.get("runs_dir", "runs/sweeps")), trials=trials,
         fixed=_overrides(path, "fixed", raw.get("fixed")), scales=scales, cells=tuple(cells), params=tuple(params),
         sampler_seed=int(raw.get("sampler_seed", 0)), pruner=pruner,
-        heartbeat_interval=int(heartbeat.get("interval", 30)), grace_period=int(heartbeat.get("grace", 90)),
-        max_retry=int(raw.get("max_retry", 2)), report_layout=layout, report_metrics=metrics,
+        heartbeat_interval=interval, grace_period=grace, max_retry=max_retry, report_layout=layout,
+        report_metrics=metrics,
     )
 
 
@@ -235,3 +241,17 @@ def _report_metric(path: Path, entry: Any) -> ReportMetric:
     if not isinstance(entry, dict) or "key" not in entry or "label" not in entry:
         raise _fail(path, f"report.metrics: {entry!r} needs a label and a key (or is a catalogue label)")
     return ReportMetric(str(entry["label"]), str(entry["key"]), float(entry.get("scale", 1.0)))
+
+
+def _mapping(path: Path, key: str, value: Any) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise _fail(path, f"{key}: a mapping is expected (e.g. {key}: {{...: ...}}), got {value!r}")
+    return value
+
+
+def _integer(path: Path, key: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+        raise _fail(path, f"{key}: a whole number is expected, got {value!r}")
+    return int(value)

@@ -60,7 +60,11 @@ def parse_sets(items: list[str]) -> dict[str, Any]:
         if "=" not in item:
             raise ValueError(f"--set {item!r}: expected KEY=VALUE (a dotted config key, a YAML value)")
         key, value = item.split("=", 1)
-        out[key.strip()] = yaml.safe_load(value)
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as err:
+            reason = " ".join(str(err).split())[:150]
+            raise ValueError(f"--set {item!r}: the value is not valid YAML ({reason})") from None
     return out
 
 
