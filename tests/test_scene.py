@@ -292,3 +292,21 @@ def test_saturated_and_motionless_scenes_are_warned_about_once(robotic_root: Pat
     messages = [str(w.message) for w in record]
     assert any("00000002.npy" in m and "saturated" in m for m in messages)
     assert any("hsi_poses.csv" in m and "never moves" in m for m in messages)
+
+
+def test_saturated_frames_and_bad_depth_maps_are_refused(tmp_path: Path) -> None:
+    root = tmp_path / "data"
+    write_dataset(root, robotic=True, n_scenes=3, n_frames=4)
+    scene_dir = root / SCENE
+    _frame(scene_dir, np.full(MOSAIC_SHAPE, 1023, np.uint16))
+    with pytest.raises(SceneError, match="00000002.npy: every pixel is saturated"):
+        open_scene(scene_dir)
+    scene = write_scene(tmp_path / "depth", "K9_acquisition_x", n_frames=3, depth=True)
+    np.save(scene / "depth" / "00000001.npy", np.zeros((10, 10), np.float32))
+    with pytest.raises(SceneError, match=r"depth/00000001.npy: depth map of shape \(10, 10\)"):
+        open_scene(scene, kind="invivo")
+    nan = np.full((32, 48), 0.12, np.float32)
+    nan[3, 3] = np.nan
+    np.save(scene / "depth" / "00000001.npy", nan)
+    with pytest.raises(SceneError, match="00000001.npy: 1 NaN or infinite"):
+        open_scene(scene, kind="invivo")

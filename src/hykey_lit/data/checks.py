@@ -41,6 +41,8 @@ def check_counts(path: Path, frame: np.ndarray, reference: bool = False) -> None
                                f"must be raw 10-bit counts (0-{COUNT_MAX}); multiply by the counts of white")
     if not reference:
         saturated = float((frame >= COUNT_MAX).mean())
+        if saturated == 1.0:
+            raise SceneError(path, f"every pixel is saturated (>= {COUNT_MAX})")
         if saturated > SATURATED_WARNING:
             warn_once(path, f"suspicious: {100 * saturated:.1f}% of the pixels are saturated (>= {COUNT_MAX})")
 

@@ -354,8 +354,15 @@ def open_scene(
     has_depth = (path / "depth").is_dir()
     if has_depth:
         for fid in frame_ids:
-            if not (path / "depth" / f"{fid:08d}.npy").exists():
-                raise SceneError(path / "depth" / f"{fid:08d}.npy", "missing depth map for this frame")
+            depth_file = path / "depth" / f"{fid:08d}.npy"
+            if not depth_file.exists():
+                raise SceneError(depth_file, "missing depth map for this frame")
+            cube_size = (shape[0] // MOSAIC, shape[1] // MOSAIC) if len(shape) == 2 else (shape[0], shape[1])
+            depth_shape, _ = _frame_header(depth_file)
+            if depth_shape != cube_size:
+                raise SceneError(depth_file, f"depth map of shape {depth_shape}, the cube is {cube_size}")
+            if check_values:
+                load_frame(depth_file, cube_size)  # NaN or infinite depths are refused
 
     if band_stats is None or isinstance(band_stats, (str, Path)):
         band_stats = load_band_stats(band_stats, radiometric)

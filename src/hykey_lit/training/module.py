@@ -303,8 +303,10 @@ class HyKeyLitModule(L.LightningModule):
         if self._nonfinite_in_a_row >= self.hparams.max_nonfinite_in_a_row:
             raise RuntimeError(
                 f"the loss was NaN or infinite for {self._nonfinite_in_a_row} steps in a row (terms: {bad}) at "
-                f"global step {self.global_step}; lower model.lr, check the data (python -m hykey_lit.synth "
-                "--report / open_scene), or use trainer.precision 32-true")
+                f"global step {self.global_step}. Likely causes: the data (NaN or infinite values in a cube, "
+                "intrinsics or poses; `open_scene` refuses most such files, `python -m hykey_lit.synth --report` "
+                "checks synthetic data), a learning rate too high for the batch (model.lr), or bf16 overflow "
+                "(trainer.precision 32-true)")
         print(f"warning: non-finite loss (terms {bad}) at step {self.global_step}: step skipped")
 
     # -- validation and test -----------------------------------------------------------------------------
