@@ -336,6 +336,8 @@ def test_bad_checkpoints_are_one_line_naming_the_file(tiny_data: dict, tmp_path:
                            "--model.network.init_args.dim", "16"))
     with pytest.raises(SystemExit, match="--ckpt_path: .*truncated.ckpt: not a readable"):
         fit_main(_fit_args(tiny_data, tmp_path / "other", "--test", "false", "--ckpt_path", str(truncated)))
+    with pytest.raises(SystemExit, match="error: .*notes.ckpt: not a readable"):
+        fit_main(_fit_args(tiny_data, tmp_path / "other", "--test", "false", "--model.init_from", str(text)))
 
 
 def test_checkpoint_writes_are_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -267,7 +267,7 @@ def run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None = None
         cli = HyKeyCLI(HyKeyLitModule, HyKeyDataModule, run=False, args=cli_args,
                        save_config_kwargs={"overwrite": True}, parser_kwargs={"prog": "python -m hykey_lit.fit"},
                        extra_callbacks=callbacks)
-    except ConfigError as err:  # a setting that cannot be meant: one line naming its key
+    except (ConfigError, CheckpointError) as err:  # a setting that cannot be meant, a bad model.init_from: one line
         raise SystemExit(f"error: {err}") from None
     run_dir = cli.run_dir
     config = json.loads(json.dumps(cli.config.as_dict(), default=str))
