@@ -169,3 +169,36 @@ def test_only_the_split_a_command_reads_must_exist(tiny_data: dict, tmp_path: Pa
     assert out["sift"]["overall"]["planar/pairs"] == 2
     with pytest.raises(SystemExit, match="error: .*splits/nosuch.yaml: split file not found"):
         evaluate_main(["--detector", "sift", "--data", str(root), "--split", "nosuch", "--out", str(tmp_path / "e")])
+
+
+@pytest.mark.slow
+def test_checkpoints_carry_their_band_stats_to_evaluate_and_infer(tiny_data: dict, tmp_path: Path) -> None:
+    """One normalisation everywhere: the stats a model was trained with are in its checkpoint, and evaluate and
+    infer use them unless --band-stats says otherwise."""
+    from hykey_lit.data import BandStats, load_band_stats, save_band_stats
+    from hykey_lit.evaluation import make_detector
+    from hykey_lit.fit import main as fit_main
+    from hykey_lit.infer import infer_pair
+
+    stats_file = tmp_path / "stats.npz"
+    custom = BandStats(np.full(16, 20.0), np.full(16, 1500.0))
+    save_band_stats(stats_file, raw=custom)
+    fit_main(["--config", "tiny", "--runs_dir", str(tmp_path / "runs"), "--wandb.enabled", "false", "--test", "false",
+              "--data.robotic_root", str(tiny_data["robotic"]), "--data.invivo_root", str(tiny_data["invivo"]),
+              "--data.band_stats", str(stats_file)])
+    ckpt = tmp_path / "runs" / "tiny" / "checkpoints" / "last.ckpt"
+    detector = make_detector(str(ckpt), 64)
+    assert np.allclose(detector.band_stats.lo, 20.0) and np.allclose(detector.band_stats.hi, 1500.0)
+    args = ["--detector", str(ckpt), "--data", str(tiny_data["robotic"]), "--step", "3", "--top-k", "64",
+            "--max-frames", "3", "--no-figures"]
+    own = evaluate_main([*args, "--out", str(tmp_path / "own")])["tiny-last"]
+    used = load_band_stats(tmp_path / "own" / "tiny-last" / "band_stats.npz")
+    assert np.allclose(used.lo, 20.0) and np.allclose(used.hi, 1500.0)
+    camera = tmp_path / "camera.npz"
+    save_band_stats(camera, raw=load_band_stats())
+    other = evaluate_main([*args, "--out", str(tmp_path / "camera"), "--band-stats", str(camera)])["tiny-last"]
+    assert own["overall"] != other["overall"]  # the normalisation reaches the network
+    scene = sorted(Path(tiny_data["robotic"]).glob("K1_*"))[0]
+    a = infer_pair(detector, scene, 1, out=tmp_path / "a.png")
+    b = infer_pair(detector, scene, 1, out=tmp_path / "b.png", band_stats=str(camera))
+    assert a != b

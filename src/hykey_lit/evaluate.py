@@ -74,12 +74,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--step", type=positive_int, default=25, help="frame step of real pairs")
     parser.add_argument("--top-k", type=positive_int, default=1024, help="keypoint budget")
     parser.add_argument("--max-frames", type=positive_int, default=None, help="at most this many pairs per source")
+    parser.add_argument("--band-stats", default=None,
+                        help="band stats file for the cubes (default: a checkpoint's own, the camera's for sift/orb)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--overwrite", action="store_true", help="recompute cached predictions")
     parser.add_argument("--no-figures", action="store_true")
     args = parser.parse_args(argv)
     config = EvalConfig(data=args.data, split=args.split, step=args.step, top_k=args.top_k,
-                        max_frames=args.max_frames)
+                        max_frames=args.max_frames, band_stats=args.band_stats)
     specs = args.compare or [args.detector]
     table: dict[str, dict[str, float]] = {}
     everything = {}

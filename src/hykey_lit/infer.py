@@ -27,9 +27,12 @@ from .viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 
 
 def infer_pair(detector: Any, scene_dir: str | Path, index: int, pair: str = "planar", step: int = 25,
-               threshold: float = 3.0, out: str | Path = "matches.png") -> dict[str, float]:
-    """Detect, match and draw one pair; returns the numbers of the title."""
-    scene = open_scene(scene_dir, check_values=False)
+               threshold: float = 3.0, out: str | Path = "matches.png", band_stats: str | None = None
+               ) -> dict[str, float]:
+    """Detect, match and draw one pair; returns the numbers of the title. The cube is normalised with
+    ``band_stats`` (a file), else with the stats the detector was trained on, else the camera's."""
+    stats = band_stats if band_stats is not None else getattr(detector, "band_stats", None)
+    scene = open_scene(scene_dir, check_values=False, band_stats=stats)
     if not 0 <= index < len(scene):
         raise IndexError(f"--index {index} is outside the scene's {len(scene)} frames")
     real = pair == "real"
@@ -76,6 +79,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--step", type=positive_int, default=25, help="frame step of a real pair")
     parser.add_argument("--threshold", type=float, default=3.0, help="px: a planar match is correct within it")
     parser.add_argument("--top-k", type=positive_int, default=1024)
+    parser.add_argument("--band-stats", default=None,
+                        help="band stats file (default: the checkpoint's own, the camera's for sift/orb)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--out", default="matches.png")
     args = parser.parse_args(argv)
@@ -83,7 +88,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         detector = make_detector(args.checkpoint or args.detector, args.top_k, args.device)
     except CheckpointError as err:
         raise SystemExit(f"error: {err}") from None
-    return infer_pair(detector, args.scene, args.index, args.pair, args.step, args.threshold, args.out)
+    return infer_pair(detector, args.scene, args.index, args.pair, args.step, args.threshold, args.out,
+                      args.band_stats)
 
 
 if __name__ == "__main__":

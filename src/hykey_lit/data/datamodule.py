@@ -15,7 +15,7 @@ from .. import config_checks as checks
 from ..config_checks import ConfigError
 from .datasets import InVivoDataset, PairConcat, PairDataset, RoboticDataset, collate_pairs
 from .errors import SceneError
-from .normalisation import load_band_stats
+from .normalisation import BandStats, load_band_stats
 from .samplers import MixedBatchSampler, ShardedBatchSampler, evenly_spaced
 from .scene import Scene, open_scene
 from .splits import read_splits
@@ -110,6 +110,10 @@ class HyKeyDataModule(L.LightningDataModule):
         generate(self._synthetic_dir, self.hparams.synthetic, self.hparams.synthetic_seed)
         (self._synthetic_dir / "complete").write_text("ok\n")
 
+    def band_stats(self) -> BandStats:
+        """The per-band normalisation of every scene (``band_stats``, default the real camera's raw counts)."""
+        return load_band_stats(self.hparams.band_stats, self.hparams.radiometric)
+
     def scenes(self, source: str, split: str) -> list[Scene]:
         """Opened (validated) scenes of one source and split, cached."""
         key = (source, split)
@@ -117,7 +121,7 @@ class HyKeyDataModule(L.LightningDataModule):
             self.prepare_data()
             root = self.roots[source]
             names = read_splits(root, self.hparams.splits_dir, needed=split)[split]
-            stats = load_band_stats(self.hparams.band_stats, self.hparams.radiometric)
+            stats = self.band_stats()
             kind = "robotic" if source == "robotic" else "invivo"
             missing = [n for n in names if not (root / n).is_dir()]
             if missing:

@@ -7,7 +7,7 @@ import csv
 import hashlib
 import json
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +35,7 @@ class EvalConfig:
     max_frames: int | None = None
     warp: str = "paper"
     seed: int = 0
+    band_stats: str | None = None  # a stats file; None: the detector's own (a checkpoint's), else the camera's
 
 
 def dataset_roots(root: str | Path) -> dict[str, str]:
@@ -76,7 +77,8 @@ def _cache_key(identity: dict[str, Any], config: EvalConfig) -> str:
 def _datasets(config: EvalConfig, with_rgb: bool = False) -> list[tuple[str, Any, list[int]]]:
     roots = dataset_roots(config.data)
     dm = HyKeyDataModule(robotic_root=roots.get("robotic"), invivo_root=roots.get("invivo"), warp=config.warp,
-                         eval_partner_offset=config.step, num_workers=0, seed=config.seed)
+                         eval_partner_offset=config.step, num_workers=0, seed=config.seed,
+                         band_stats=config.band_stats)
     out = []
     for source in roots:
         ds = dm.dataset(source, config.split)
@@ -117,10 +119,25 @@ def export_predictions(detector: Any, config: EvalConfig, cache_dir: Path, overw
     return records
 
 
+def with_detector_band_stats(detector: Any, config: EvalConfig, out: Path) -> EvalConfig:
+    """The config with the band stats the detector was trained on (written to ``out/band_stats.npz``), unless
+    the config names a file."""
+    stats = getattr(detector, "band_stats", None)
+    if config.band_stats is not None or stats is None:
+        return config
+    from ..data import save_band_stats
+
+    path = out / "band_stats.npz"
+    key = "reflectance" if getattr(detector, "radiometric", False) else "raw"
+    save_band_stats(path, **{key: stats}, meta={"from": str(getattr(detector, "path", detector.name))})
+    return replace(config, band_stats=str(path))
+
+
 def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = False, figures: bool = True,
              progress: bool = True) -> dict[str, Any]:
     """Run the benchmark; returns ``{"overall": {...}, "scenes": {scene: {...}}}`` and writes files to ``out``."""
     out.mkdir(parents=True, exist_ok=True)
+    config = with_detector_band_stats(detector, config, out)
     records = export_predictions(detector, config, out / "cache", overwrite, progress)
     planar = {"overall": PlanarMetrics(THRESHOLDS)}
     pose = {"overall": PoseMetrics()}

@@ -22,7 +22,13 @@ class LearnedDetector:
         from ..training import HyKeyLitModule
 
         self.path = Path(checkpoint)
+        from ..training import read_checkpoint
+        from ..training.module import checkpoint_band_stats
+
         self.network = HyKeyLitModule.from_checkpoint(str(self.path), map_location=device).network.eval().to(device)
+        # the normalisation the network was trained with (None: a checkpoint older than that record)
+        saved = checkpoint_band_stats(read_checkpoint(self.path))
+        self.band_stats, self.radiometric = saved if saved is not None else (None, False)
         self.top_k, self.device = top_k, device
         # run name and checkpoint name: two checkpoints of one run are told apart in a comparison
         run = self.path.parent.parent.name if self.path.parent.name == "checkpoints" else None

@@ -45,6 +45,16 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
     return ckpt
 
 
+def checkpoint_band_stats(checkpoint: dict[str, Any]) -> tuple[Any, bool] | None:
+    """(BandStats, radiometric) the checkpoint's network was trained with, or None (older checkpoints)."""
+    from ..data import BandStats
+
+    saved = checkpoint.get("band_stats")
+    if not saved:
+        return None
+    return BandStats(saved["lo"].double().numpy(), saved["hi"].double().numpy()), bool(saved["radiometric"])
+
+
 def network_spec(network: nn.Module) -> dict[str, Any]:
     """class_path + init_args of a network, stored in checkpoints so that they rebuild it."""
     cls = type(network)
@@ -188,6 +198,13 @@ class HyKeyLitModule(L.LightningModule):
                                     "python": random.getstate()}
         if torch.cuda.is_available() and torch.cuda.is_initialized():
             checkpoint["rng_states"]["cuda"] = torch.cuda.get_rng_state_all()
+        # the band normalisation the network was trained on, for evaluate / infer (one normalisation everywhere)
+        datamodule = getattr(self._trainer, "datamodule", None) if self._trainer is not None else None
+        if datamodule is not None and hasattr(datamodule, "band_stats"):
+            stats = datamodule.band_stats()
+            checkpoint["band_stats"] = {"lo": torch.from_numpy(np.asarray(stats.lo, dtype=np.float64)),
+                                        "hi": torch.from_numpy(np.asarray(stats.hi, dtype=np.float64)),
+                                        "radiometric": bool(datamodule.hparams.radiometric)}
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         states = checkpoint.get("rng_states")
