@@ -158,7 +158,9 @@ def test_checkpoint_rebuilds_the_module(tiny_data: dict, tmp_path: Path) -> None
     module = HyKeyLitModule.from_checkpoint(str(best))
     assert isinstance(module.network, HyKeyNet) and module.network.dim == 8
     table = (tmp_path / "tiny" / "test_metrics.md").read_text()
-    assert "| test/score" in table and f"{results['test/score']:.4f}" in table
+    # one unit (percent), aligned columns
+    assert f"{100 * results['test/score']:.2f} % |" in table and f"{results['test/planar/rep_auc']:.2f} % |" in table
+    assert len({len(line) for line in table.splitlines()}) == 1
     # the rebuilt module gives the same weights as the checkpoint's state dict
     state = torch.load(best, weights_only=False)["state_dict"]
     assert all(torch.equal(v, state[k]) for k, v in module.state_dict().items())

@@ -193,11 +193,23 @@ class HyKeyCLI(LightningCLI):
         return trainer
 
 
+def _table_value(key: str, value: float) -> str:
+    """Every rate in percent (the AUCs already are), counts as counts."""
+    name = key.rsplit("/", 1)[-1]
+    if name in ("pairs", "failures"):
+        return f"{value:.0f}"
+    if name == "matches_per_pair":
+        return f"{value:.1f}"
+    return f"{value if 'auc' in name else 100 * value:.2f} %"
+
+
 def _print_table(metrics: dict[str, float], path: Path, show: bool = True) -> None:
-    rows = [(k, v) for k, v in sorted(metrics.items()) if not k.endswith("pairs")]
+    rows = [(k, _table_value(k, v)) for k, v in sorted(metrics.items())]
     width = max(len(k) for k, _ in rows) if rows else 10
-    lines = [f"| {'metric'.ljust(width)} | value  |", f"|{'-' * (width + 2)}|--------|"]
-    lines += [f"| {k.ljust(width)} | {v:.4f} |" for k, v in rows]
+    value_width = max([len("value"), *(len(v) for _, v in rows)])
+    lines = [f"| {'metric'.ljust(width)} | {'value'.rjust(value_width)} |",
+             f"|{'-' * (width + 2)}|{'-' * (value_width + 1)}:|"]
+    lines += [f"| {k.ljust(width)} | {v.rjust(value_width)} |" for k, v in rows]
     table = "\n".join(lines)
     if show:
         print(table)
