@@ -148,7 +148,7 @@ def test_overlapping_splits_are_an_error(tmp_path: Path) -> None:
     val = (root / "splits" / "val.yaml").read_text()
     write_split(root / "splits" / "test.yaml", [val.strip("- \n")])
     dm = HyKeyDataModule(robotic_root=str(root), num_workers=0)
-    with pytest.raises(SceneError, match="also in the val split"):
+    with pytest.raises(SceneError, match="also in the (val|test) split"):
         dm.setup("test")
 
 

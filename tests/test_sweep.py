@@ -175,13 +175,15 @@ def test_grid_completes_with_one_offline_wandb_run_per_trial(tmp_path: Path, tin
 
 @pytest.mark.slow
 def test_a_trial_that_raises_is_failed_and_the_sweep_goes_on(tmp_path: Path, tiny_data: dict) -> None:
-    grid = [GRID_2X2[0], {"name": "broken", "set": {"model.weights": {"nonsense": 1.0}}}, GRID_2X2[1]]
+    # a config that parses and builds, and fails once the run reads its data
+    grid = [GRID_2X2[0], {"name": "broken", "set": {"data.splits_dir": "nosuch"}}, GRID_2X2[1]]
     path = write_sweep(tmp_path, tiny_data, grid=grid)
     assert sweep_main(["run", str(path)]) == 0
     study = open_study(load_spec(path))
     states = {cell_of(t): t for t in study.trials}
     assert states["broken"].state == TrialState.FAIL
-    assert "unknown loss terms ['nonsense']" in states["broken"].user_attrs["error"]
+    error = states["broken"].user_attrs["error"]
+    assert "nosuch" in error and "split file not found" in error
     assert states["noRP-noEPI"].state == states["RP-noEPI"].state == TrialState.COMPLETE
     # not retried on a plain rerun; --retry-failed queues it again (it fails again, with its message)
     assert sweep_main(["run", str(path)]) == 0 and len(open_study(load_spec(path)).trials) == 3

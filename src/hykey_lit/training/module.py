@@ -130,7 +130,8 @@ class HyKeyLitModule(L.LightningModule):
         self.network = network if network is not None else HyKeyNet()
         unknown = set(weights or {}) - set(LOSS_TERMS)
         if unknown:
-            raise ValueError(f"unknown loss terms {sorted(unknown)}; the terms are {sorted(LOSS_TERMS)}")
+            raise checks.ConfigError(f"model.weights: unknown loss terms {sorted(unknown)}; the terms are "
+                                     f"{sorted(LOSS_TERMS)}")
         self.weights = {**PAPER_WEIGHTS, **(weights or {})}
         checks.loss_weights("model.weights", self.weights)
         checks.non_negative("model.epi_warmup_epochs", epi_warmup_epochs, allow_none=True)
