@@ -161,6 +161,14 @@ def test_checkpoint_rebuilds_the_module(tiny_data: dict, tmp_path: Path) -> None
     # one unit (percent), aligned columns
     assert f"{100 * results['test/score']:.2f} % |" in table and f"{results['test/planar/rep_auc']:.2f} % |" in table
     assert len({len(line) for line in table.splitlines()}) == 1
+    # every test pair is kept, and resampling them gives the table's numbers back
+    with open(tmp_path / "tiny" / "test_pairs.csv") as f:
+        pairs = list(csv.DictReader(f))
+    planar = [float(r["mma@3"]) for r in pairs if r["kind"] == "planar"]
+    pose = [float(r["pose_error_deg"]) for r in pairs if r["kind"] == "pose"]
+    assert len(planar) == results["test/planar/pairs"] and len(pose) == results["test/pose/pairs"] > 0
+    assert sum(planar) / len(planar) == pytest.approx(results["test/planar/mma@3"])
+    assert sum(e <= 10 for e in pose) / len(pose) == pytest.approx(results["test/pose/maa@10"])
     # the rebuilt module gives the same weights as the checkpoint's state dict
     state = torch.load(best, weights_only=False)["state_dict"]
     assert all(torch.equal(v, state[k]) for k, v in module.state_dict().items())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import importlib
 import inspect
 import random
@@ -18,7 +19,7 @@ from torch import Tensor, nn
 from .. import config_checks as checks
 from ..geometry import mutual_nearest_matches
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
-from ..metrics import PlanarMetrics, PoseMetrics, pair_pose_error
+from ..metrics import PlanarMetrics, PoseMetrics, pair_pose_error, planar_pair_metrics
 from ..models import HyKeyNet
 
 
@@ -328,7 +329,9 @@ class HyKeyLitModule(L.LightningModule):
         print(f"warning: non-finite loss (terms {bad}) at step {self.global_step}: step skipped")
 
     # -- validation and test -----------------------------------------------------------------------------
-    def _evaluate_batch(self, batch: dict[str, Any], planar: PlanarMetrics, pose: PoseMetrics) -> None:
+    def _evaluate_batch(self, batch: dict[str, Any], planar: PlanarMetrics, pose: PoseMetrics,
+                        rows: list[dict[str, Any]] | None = None) -> None:
+        """Metrics of a batch; with ``rows``, one row per pair is appended (the per-pair results of a test)."""
         top_k = self.hparams.eval_top_k
         views = [batch["image0"], batch["image1"]] + ([batch["image2"]] if batch["index2"].numel() else [])
         outputs = self.network(torch.cat(views))
@@ -337,8 +340,15 @@ class HyKeyLitModule(L.LightningModule):
         size = (batch["image0"].shape[-2], batch["image0"].shape[-1])
         for i in range(b):
             f0, f1 = found[i], found[b + i]
-            planar.update(f0["keypoints"], f0["descriptors"], f1["keypoints"], f1["descriptors"],
-                          batch["H_01"][i], size)
+            result = planar_pair_metrics(f0["keypoints"], f0["descriptors"], f1["keypoints"], f1["descriptors"],
+                                         batch["H_01"][i], size, planar.thresholds)
+            planar.update_pair(result)
+            if rows is not None:
+                rows.append({"kind": "planar", "source": batch["source"][i], "scene": batch["scene"][i],
+                             "frame0": int(batch["frame0"][i]), "matches": int(result["matches"][0]),
+                             "corner_error": float(result["corner_error"][0]),
+                             **{f"{k}@{t:g}": float(v) for k in ("rep", "ms", "mma", "mha")
+                                for t, v in zip(planar.thresholds, result[k])}})
         errors = []
         for j, row in enumerate(batch["index2"].tolist()):
             f0, f2 = found[row], found[2 * b + j]
@@ -348,6 +358,10 @@ class HyKeyLitModule(L.LightningModule):
                                           batch["K2"][j].double().cpu().numpy(),
                                           batch["R_02"][j].double().cpu().numpy(),
                                           batch["t_02"][j].double().cpu().numpy()))
+            if rows is not None:
+                rows.append({"kind": "pose", "source": batch["source"][row], "scene": batch["scene"][row],
+                             "frame0": int(batch["frame0"][row]), "frame2": int(batch["frame2"][j]),
+                             "matches": len(m), "pose_error_deg": errors[-1]})
         if errors:
             pose.update(errors)
 
@@ -361,8 +375,11 @@ class HyKeyLitModule(L.LightningModule):
     def validation_step(self, batch: dict[str, Any], batch_idx: int) -> None:
         self._evaluate_batch(batch, self.val_planar, self.val_pose)
 
+    def on_test_epoch_start(self) -> None:
+        self.test_pairs: list[dict[str, Any]] = []
+
     def test_step(self, batch: dict[str, Any], batch_idx: int) -> None:
-        self._evaluate_batch(batch, self.test_planar, self.test_pose)
+        self._evaluate_batch(batch, self.test_planar, self.test_pose, self.test_pairs)
 
     def _log_metrics(self, stage: str, planar: PlanarMetrics, pose: PoseMetrics) -> dict[str, float]:
         values = {f"{stage}/planar/{k}": float(v) for k, v in planar.compute().items()}
@@ -381,6 +398,33 @@ class HyKeyLitModule(L.LightningModule):
 
     def on_test_epoch_end(self) -> None:
         self.test_results = self._log_metrics("test", self.test_planar, self.test_pose)
+        self._write_test_pairs()
+
+    def _write_test_pairs(self) -> None:
+        """Every test pair's values (planar metrics per threshold, pose error) to ``<run>/test_pairs.csv`` and,
+        with W&B, a table: any report can resample them without running a model again."""
+        rows = list(self.test_pairs)
+        if self._trainer is not None and self.trainer.world_size > 1 and torch.distributed.is_initialized():
+            gathered: list[Any] = [None] * self.trainer.world_size
+            torch.distributed.all_gather_object(gathered, rows)
+            rows = [r for part in gathered for r in part]
+        if self._trainer is None or not self.trainer.is_global_zero or not rows:
+            return
+        rows.sort(key=lambda r: (r["kind"], r["source"], r["scene"], r["frame0"]))
+        self.test_pair_rows = rows
+        columns = list(dict.fromkeys(k for r in rows for k in r))
+        path = Path(self.trainer.default_root_dir) / "test_pairs.csv"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns)
+            writer.writeheader()
+            writer.writerows(rows)
+        from lightning.pytorch.loggers import WandbLogger
+
+        for logger in self.loggers:
+            if isinstance(logger, WandbLogger):
+                logger.log_table(key="test/pairs", columns=columns,
+                                 data=[[r.get(c) for c in columns] for r in rows])
 
     # -- images ------------------------------------------------------------------------------------------
     def _log_images(self, batch: dict[str, Any]) -> None:

@@ -1,0 +1,89 @@
+"""Confidence intervals for test metrics that account for both training seeds and test pairs.
+
+A cell of an ablation is trained with S seeds and each run is tested on the same P pairs: a (S, P) array of
+per-pair values (e.g. MMA@3 of each pair, or 1 where the pose error is <= 10 deg). The hierarchical bootstrap
+resamples seeds with replacement, then pairs with replacement (the same pair draw for every seed of a resample:
+the pairs are shared), and takes the statistic (default: the mean) of each resample; the interval is the
+percentile interval of those. A paired difference of two cells draws the pairs once for both (they were
+tested on the same pairs) and the seeds of each cell independently. scipy's ``bootstrap`` resamples one level
+only, hence these few lines.
+
+Resampling S seeds underestimates the seed-to-seed variance by (S - 1) / S, which matters at 2-3 seeds: the
+resampled statistics' deviations from the estimate are scaled by sqrt(S / (S - 1)). Coverage measured on
+simulated pairs of identical cells (3 seeds x 100 pairs, pair effect sd 0.2, per-run noise 0.1, 300
+experiments, ``tests/test_intervals.py``): 0.97 with a seed effect of sd 0.02, 0.89 when the seed effect is
+sd 0.05 (half the noise; 0.89-0.91 over two sets of 300) - with so few seeds no interval is exact; more
+replicates are the remedy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+Statistic = Callable[[np.ndarray], np.ndarray]  # (R, S, P) resampled values -> (R,) one value per resample
+
+
+@dataclass(frozen=True)
+class Interval:
+    estimate: float  # the statistic of the data as measured
+    low: float
+    high: float
+
+    @property
+    def half_width(self) -> float:
+        return 0.5 * (self.high - self.low)
+
+    def excludes_zero(self) -> bool:
+        return self.low > 0 or self.high < 0
+
+
+def _mean(values: np.ndarray) -> np.ndarray:
+    return values.mean(axis=(-2, -1))
+
+
+def _as_runs(values: np.ndarray) -> np.ndarray:
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim == 1:
+        v = v[None]
+    if v.ndim != 2 or v.size == 0:
+        raise ValueError(f"expected (seeds, pairs) values, got shape {v.shape}")
+    return v
+
+
+def _interval(estimate: float, samples: np.ndarray, confidence: float, seeds: int) -> Interval:
+    inflate = np.sqrt(seeds / (seeds - 1)) if seeds > 1 else 1.0
+    tail = 100 * (1 - confidence) / 2
+    low, high = estimate + inflate * (np.percentile(samples, [tail, 100 - tail]) - estimate)
+    return Interval(float(estimate), float(low), float(high))
+
+
+def hierarchical_bootstrap(values: np.ndarray, statistic: Statistic = _mean, resamples: int = 2000,
+                           confidence: float = 0.95, seed: int = 0) -> Interval:
+    """Interval of ``statistic`` over (seeds, pairs) ``values`` (a 1-D array is one seed)."""
+    v = _as_runs(values)
+    rng = np.random.default_rng(seed)
+    s, p = v.shape
+    seeds = rng.integers(0, s, size=(resamples, s))
+    pairs = rng.integers(0, p, size=(resamples, p))
+    drawn = v[seeds[:, :, None], pairs[:, None, :]]  # (R, S, P)
+    return _interval(float(statistic(v[None])[0]), statistic(drawn), confidence, s)
+
+
+def paired_difference(a: np.ndarray, b: np.ndarray, statistic: Statistic = _mean, resamples: int = 2000,
+                      confidence: float = 0.95, seed: int = 0) -> Interval:
+    """Interval of statistic(a) - statistic(b) for two cells tested on the same pairs (columns align)."""
+    va, vb = _as_runs(a), _as_runs(b)
+    if va.shape[1] != vb.shape[1]:
+        raise ValueError(f"paired cells need the same test pairs, got {va.shape[1]} and {vb.shape[1]}")
+    rng = np.random.default_rng(seed)
+    p = va.shape[1]
+    pairs = rng.integers(0, p, size=(resamples, p))
+    seeds_a = rng.integers(0, va.shape[0], size=(resamples, va.shape[0]))
+    seeds_b = rng.integers(0, vb.shape[0], size=(resamples, vb.shape[0]))
+    diff = statistic(va[seeds_a[:, :, None], pairs[:, None, :]]) - statistic(vb[seeds_b[:, :, None],
+                                                                             pairs[:, None, :]])
+    estimate = float(statistic(va[None])[0] - statistic(vb[None])[0])
+    return _interval(estimate, diff, confidence, min(va.shape[0], vb.shape[0]))
