@@ -388,3 +388,33 @@ def test_storage_and_set_errors_are_one_line(tmp_path: Path, tiny_data: dict,
     assert "--set 'a=[1': the value is not valid YAML" in capsys.readouterr().err
     assert sweep_main(["run", str(path), "--storage", "sqlite:////proc/no/such.db"]) == 2
     assert "error: the study storage cannot be opened" in capsys.readouterr().err
+
+
+def test_replicates_and_a_cell_filter_expand_the_grid(tmp_path: Path, tiny_data: dict) -> None:
+    spec = load_spec(write_sweep(tmp_path, tiny_data, replicates=3))
+    assert [c.name for c in spec.cells][:4] == ["noRP-noEPI", "noRP-noEPI.r1", "noRP-noEPI.r2", "RP-noEPI"]
+    assert len(spec.cells) == 12 and {c.group for c in spec.cells} == {c["name"] for c in GRID_2X2}
+    two = spec.expanded(2, ["RP-EPI"])
+    assert [(c.name, c.replicate) for c in two.cells] == [("RP-EPI", 0), ("RP-EPI.r1", 1)]
+    with pytest.raises(SweepSpecError, match="no such grid cells"):
+        spec.expanded(1, ["nope"])
+    with pytest.raises(SweepSpecError, match="replicates: must be >= 1"):
+        load_spec(write_sweep(tmp_path, tiny_data, replicates=0))
+
+
+@pytest.mark.slow
+def test_replicates_train_other_seeds_on_the_same_test_pairs(tmp_path: Path, tiny_data: dict) -> None:
+    import csv
+
+    path = write_sweep(tmp_path, tiny_data)
+    assert sweep_main(["run", str(path), "--replicates", "2", "--cells", "noRP-noEPI"]) == 0
+    study = open_study(load_spec(path))
+    done = {cell_of(t): t for t in study.get_trials(states=(TrialState.COMPLETE,))}
+    assert set(done) == {"noRP-noEPI", "noRP-noEPI.r1"}
+    seeds = {n: t.user_attrs["config"]["seed_everything"] for n, t in done.items()}
+    assert seeds["noRP-noEPI.r1"] == seeds["noRP-noEPI"] + 1000
+    pairs = {}
+    for name, trial in done.items():
+        with open(Path(trial.user_attrs["run_dir"]) / "test_pairs.csv") as f:
+            pairs[name] = [(r["kind"], r["scene"], r["frame0"]) for r in csv.DictReader(f)]
+    assert pairs["noRP-noEPI"] == pairs["noRP-noEPI.r1"] and pairs["noRP-noEPI"]  # paired on the same test pairs

@@ -34,6 +34,9 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument("--scale", choices=SCALES, default=None,
                        help="base config: tiny (seconds), demo (CPU minutes), paper (GPU); default: the file's base")
         p.add_argument("--storage", default=None, help="Optuna storage URL (default: the file's storage, SQLite)")
+        p.add_argument("--replicates", type=int, default=None,
+                       help="seeds per grid cell (default: the file's replicates, 1); replicate k is <cell>.r<k>")
+        p.add_argument("--cells", default=None, help="only these grid cells, comma-separated (e.g. HyKey,HyKey-noPE)")
         if name in ("run", "worker"):
             p.add_argument("--max-trials", type=int, default=None, help="stop each worker after N trials")
             p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -69,6 +72,10 @@ def _spawn_workers(args: argparse.Namespace, storage: str | None) -> int:
             cmd += ["--storage", storage]
         if args.max_trials is not None:
             cmd += ["--max-trials", str(args.max_trials)]
+        if args.replicates is not None:
+            cmd += ["--replicates", str(args.replicates)]
+        if args.cells:
+            cmd += ["--cells", args.cells]
         for item in args.set:
             cmd += ["--set", item]
         env = dict(os.environ)
@@ -133,6 +140,8 @@ def _main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         spec = load_spec(args.file)
+        cells = [c.strip() for c in args.cells.split(",") if c.strip()] if args.cells else None
+        spec = spec.expanded(args.replicates, cells)
         sets = parse_sets(getattr(args, "set", []))
     except (SweepSpecError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)

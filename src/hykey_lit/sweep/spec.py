@@ -8,7 +8,7 @@ config paths (``model.weights.epi``); see ``ablations/loss_terms.yaml`` for a co
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,13 @@ class Cell:
     overrides: dict[str, Any]
     then: dict[str, Any] | None = None
     label: str | None = None
+    base: str | None = None  # the grid cell this one replicates (None: itself)
+    replicate: int = 0  # replicate k trains with seed_everything + 1000 k; replicate 0 is the cell itself
+
+    @property
+    def group(self) -> str:
+        """The grid cell of the sweep file that this (replicate) cell belongs to."""
+        return self.base or self.name
 
 
 @dataclass(frozen=True)
@@ -86,12 +93,34 @@ class SweepSpec:
     heartbeat_interval: int = 30
     grace_period: int = 90
     max_retry: int = 2
+    replicates: int = 1
     report_layout: str = "terms"
     report_metrics: tuple[ReportMetric, ...] = DEFAULT_REPORT_METRICS
 
     @property
     def is_grid(self) -> bool:
         return bool(self.cells)
+
+    def expanded(self, replicates: int | None = None, only: list[str] | None = None) -> SweepSpec:
+        """The grid with ``replicates`` seeds per cell (replicate 0 keeps the cell's name, k >= 1 is
+        ``<name>.r<k>``) and only the cells named in ``only`` (grid names, before replication)."""
+        if not self.is_grid:
+            if only:
+                raise SweepSpecError(f"{self.path}: --cells needs a grid sweep file")
+            return self
+        base = [c for c in self.cells if c.replicate == 0]
+        if only:
+            unknown = sorted(set(only) - {c.name for c in base})
+            if unknown:
+                raise SweepSpecError(f"{self.path}: --cells {unknown}: no such grid cells; the cells are "
+                                     f"{[c.name for c in base]}")
+            base = [c for c in base if c.name in only]
+        n = self.replicates if replicates is None else replicates
+        if n < 1:
+            raise SweepSpecError(f"{self.path}: replicates must be >= 1, got {n}")
+        cells = [c if k == 0 else replace(c, name=f"{c.name}.r{k}", base=c.name, replicate=k)
+                 for c in base for k in range(n)]
+        return replace(self, cells=tuple(cells), replicates=n, trials=len(cells))
 
     def cell(self, name: str) -> Cell:
         for c in self.cells:
@@ -133,7 +162,7 @@ def load_spec(path: str | Path) -> SweepSpec:
         raise _fail(path, f"not valid YAML: {err}") from err
     if not isinstance(raw, dict):
         raise _fail(path, "a sweep file is a mapping (name, base, metric, grid or search, ...)")
-    known = {"name", "kind", "base", "metric", "direction", "storage", "runs_dir", "budget", "fixed",
+    known = {"name", "kind", "base", "metric", "direction", "storage", "runs_dir", "budget", "fixed", "replicates",
              "scales", "grid", "search", "sampler_seed", "pruner", "heartbeat", "max_retry", "report"}
     unknown = set(raw) - known
     if unknown:
@@ -208,6 +237,9 @@ def load_spec(path: str | Path) -> SweepSpec:
     interval = _integer(path, "heartbeat.interval", heartbeat.get("interval", 30))
     grace = _integer(path, "heartbeat.grace", heartbeat.get("grace", 90))
     max_retry = _integer(path, "max_retry", raw.get("max_retry", 2))
+    replicates = _integer(path, "replicates", raw.get("replicates", 1))
+    if replicates < 1:
+        raise _fail(path, f"replicates: must be >= 1, got {replicates}")
     if interval < 1 or grace < 1 or max_retry < 0:
         raise _fail(path, "heartbeat.interval and heartbeat.grace must be >= 1 s, max_retry >= 0; got "
                           f"{interval}, {grace}, {max_retry}")
@@ -227,8 +259,8 @@ def load_spec(path: str | Path) -> SweepSpec:
         fixed=_overrides(path, "fixed", raw.get("fixed")), scales=scales, cells=tuple(cells), params=tuple(params),
         sampler_seed=int(raw.get("sampler_seed", 0)), pruner=pruner,
         heartbeat_interval=interval, grace_period=grace, max_retry=max_retry, report_layout=layout,
-        report_metrics=metrics,
-    )
+        report_metrics=metrics, replicates=1,
+    ).expanded(replicates, None)
 
 
 def _report_metric(path: Path, entry: Any) -> ReportMetric:

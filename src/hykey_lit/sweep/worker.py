@@ -58,12 +58,14 @@ class TrialRunner:
                  sets: dict[str, Any] | None = None) -> None:
         self.spec, self.study_name, self.scale, self.sets = spec, study_name, scale, dict(sets or {})
         self.root = Path(spec.runs_dir) / study_name
+        self._seed_offset = 0  # set per grid trial: 1000 x its replicate index
 
     # -- what to run -------------------------------------------------------------------------------------
     def _stages(self, trial: optuna.Trial) -> tuple[str, list[tuple[str, dict[str, Any]]]]:
         spec = self.spec
         if spec.is_grid:
             cell = spec.cell(trial.suggest_categorical("cell", [c.name for c in spec.cells]))
+            self._seed_offset = 1000 * cell.replicate  # a replicate trains with another seed, on the same data
             if cell.then is None:
                 return cell.name, [(cell.name, dict(cell.overrides))]
             return cell.name, [(f"{cell.name}.stage1", dict(cell.overrides)),
@@ -95,6 +97,8 @@ class TrialRunner:
     # -- running -----------------------------------------------------------------------------------------
     def _stage_config(self, trial: optuna.Trial, run_name: str, overrides: dict[str, Any]) -> dict[str, Any]:
         config = trial_config(self.spec, self.scale, overrides, self.sets)
+        if self._seed_offset:
+            config["seed_everything"] = int(config.get("seed_everything") or 0) + self._seed_offset
         config["run_name"] = run_name
         config["runs_dir"] = str(self.root)
         wandb = dict(config.get("wandb") or {})
