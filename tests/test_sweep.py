@@ -418,3 +418,25 @@ def test_replicates_train_other_seeds_on_the_same_test_pairs(tmp_path: Path, tin
         with open(Path(trial.user_attrs["run_dir"]) / "test_pairs.csv") as f:
             pairs[name] = [(r["kind"], r["scene"], r["frame0"]) for r in csv.DictReader(f)]
     assert pairs["noRP-noEPI"] == pairs["noRP-noEPI.r1"] and pairs["noRP-noEPI"]  # paired on the same test pairs
+
+
+@pytest.mark.slow
+def test_report_with_replicates_shows_intervals_and_paired_differences(tmp_path: Path, tiny_data: dict) -> None:
+    """Two identical cells (same recipe, same replicate seeds) are a tie; the table has mean ± half-width and a
+    paired-difference column against compare_to."""
+    grid = [{"name": "A", "set": {"model.weights": {"rp": 1.0}}}, {"name": "B", "set": {"model.weights": {"rp": 1.0}}}]
+    path = write_sweep(tmp_path, tiny_data, grid=grid, report={"compare_to": "A"})
+    assert sweep_main(["run", str(path), "--replicates", "2"]) == 0
+    spec = load_spec(path).expanded(2)
+    rows = table_rows(spec, open_study(spec))
+    assert [r.name for r in rows] == ["A", "B"] and all(len(r.trials) == 2 for r in rows)
+    md = markdown_table(spec, rows)
+    lines = md.splitlines()
+    assert lines[0] == ("|  | pk | rp | rel | desc | epi | Rep AUC | MS AUC | mAA@10 | ΔRep AUC vs A | ΔMS AUC vs A "
+                        "| ΔmAA@10 vs A |")
+    b_row = lines[3]
+    assert b_row.startswith("| B |") and "±" in b_row and b_row.count(" tie") == 3  # identical cells: ties
+    assert "**" not in md and "<u>" not in md  # no lead is resolved between identical cells
+    assert "Smallest difference these runs resolve" in md
+    tex = latex_table(spec, rows)
+    assert r"$\pm$" in tex and r"$\Delta$" in tex

@@ -8,14 +8,17 @@ metric column the best value is bold and the second underlined, as in the paper.
 from __future__ import annotations
 
 import datetime as dt
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import optuna
 from optuna.trial import FrozenTrial, TrialState
 
 from ..losses.terms import PAPER_WEIGHTS
+from ..metrics.intervals import Interval
+from .intervals import cell_interval, difference_interval
 from .spec import SCALES, SweepSpec
 from .study import ERROR, cell_of, trials_by_state
 from .trial_config import get_dotted, trial_config
@@ -28,9 +31,12 @@ class Row:
     name: str
     label: str
     columns: dict[str, str]  # descriptive columns: terms enabled, warm-up, parameter values
-    metrics: dict[str, float | None]
+    metrics: dict[str, float | None]  # the mean over the cell's replicates
     trial: FrozenTrial | None
     x: float | None = None  # the schedule plot's abscissa (warm-up epochs), None for never / two-stage
+    trials: list[FrozenTrial] = field(default_factory=list)  # every finished replicate of the cell
+    intervals: dict[str, Interval | None] = field(default_factory=dict)  # 95%, over seeds and test pairs
+    differences: dict[str, Interval | None] = field(default_factory=dict)  # paired, against spec.compare_to
 
 
 def _duration(t: FrozenTrial) -> float:
@@ -65,13 +71,23 @@ def _metrics(spec: SweepSpec, trial: FrozenTrial | None) -> dict[str, float | No
     return {m.label: (float(test[m.key]) * m.scale if m.key in test else None) for m in spec.report_metrics}
 
 
+def _mean_metrics(spec: SweepSpec, trials: list[FrozenTrial]) -> dict[str, float | None]:
+    per_trial = [_metrics(spec, t) for t in trials]
+    out: dict[str, float | None] = {}
+    for m in spec.report_metrics:
+        values = [v[m.label] for v in per_trial if v[m.label] is not None]
+        out[m.label] = float(sum(values) / len(values)) if values else None
+    return out
+
+
 def table_rows(spec: SweepSpec, study: optuna.Study) -> list[Row]:
     rows: list[Row] = []
     if spec.is_grid:
         done = _latest_complete(study)
         scale = study.user_attrs.get("scale")
-        for cell in spec.cells:
-            trial = done.get(cell.name)
+        for cell in (c for c in spec.cells if c.replicate == 0):
+            replicates = [done[c.name] for c in spec.cells if c.group == cell.name and c.name in done]
+            trial = done.get(cell.name) or (replicates[0] if replicates else None)
             # the design of the cell (what its trial ran, or will run)
             config = trial.user_attrs["config"] if trial is not None and "config" in trial.user_attrs else \
                 trial_config(spec, scale if scale in SCALES else None, {**cell.overrides, **(cell.then or {})})
@@ -88,7 +104,15 @@ def table_rows(spec: SweepSpec, study: optuna.Study) -> list[Row]:
                 else:
                     columns["L_epi from"] = f"epoch {warmup:g}"
                     x = float(warmup)
-            rows.append(Row(cell.name, cell.label or cell.name, columns, _metrics(spec, trial), trial, x))
+            row = Row(cell.name, cell.label or cell.name, columns, _mean_metrics(spec, replicates), trial, x,
+                      replicates)
+            row.intervals = {m.label: cell_interval(m, replicates) if replicates else None for m in spec.report_metrics}
+            rows.append(row)
+        reference = next((r for r in rows if r.name == spec.compare_to), None)
+        for row in rows:
+            if reference is not None and row is not reference and row.trials and reference.trials:
+                row.differences = {m.label: difference_interval(m, row.trials, reference.trials)
+                                   for m in spec.report_metrics}
         return rows
     trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     trials.sort(key=lambda t: t.value if t.value is not None else 0, reverse=spec.direction == "maximize")
@@ -104,9 +128,30 @@ def _ranks(rows: list[Row], label: str) -> tuple[float | None, float | None]:
     return (values[0] if values else None, values[1] if len(values) > 1 else None)
 
 
+def _significant_leads(rows: list[Row], metric: Any) -> tuple[Row | None, Row | None]:
+    """With intervals: the best row if its paired lead over the second excludes zero, and the second if its lead
+    over the third does; a lead inside the noise is a tie and marks nothing."""
+    ranked = sorted((r for r in rows if r.metrics[metric.label] is not None), key=lambda r: -r.metrics[metric.label])
+    leads: list[Row | None] = []
+    for i in range(2):
+        if i + 1 >= len(ranked):
+            leads.append(None)
+            continue
+        lead = difference_interval(metric, ranked[i].trials, ranked[i + 1].trials)
+        leads.append(ranked[i] if lead is not None and lead.low > 0 else None)
+    if leads[0] is None:
+        leads[1] = None  # no second place without a first
+    return leads[0], leads[1]
+
+
 def _cells(rows: list[Row], spec: SweepSpec, bold: str, underline: str) -> tuple[list[str], list[list[str]]]:
+    with_diff = spec.compare_to is not None and any(r.differences for r in rows)
     header = (["", *rows[0].columns] if rows else [""]) + [m.label for m in spec.report_metrics]
+    if with_diff:
+        header += [f"Δ{m.label} vs {spec.compare_to}" for m in spec.report_metrics]
+    has_intervals = {m.label: any(r.intervals.get(m.label) is not None for r in rows) for m in spec.report_metrics}
     ranks = {m.label: _ranks(rows, m.label) for m in spec.report_metrics}
+    leads = {m.label: _significant_leads(rows, m) for m in spec.report_metrics if has_intervals[m.label]}
     body = []
     for r in rows:
         line = [r.label, *r.columns.values()]
@@ -115,29 +160,58 @@ def _cells(rows: list[Row], spec: SweepSpec, bold: str, underline: str) -> tuple
             if v is None:
                 line.append("-")
                 continue
-            text = f"{v:.2f}"
-            first, second = ranks[m.label]
-            if first is not None and round(v, 2) == round(first, 2):
-                text = bold.format(text)
-            elif second is not None and round(v, 2) == round(second, 2):
-                text = underline.format(text)
+            interval = r.intervals.get(m.label)
+            text = f"{v:.2f}" if interval is None else f"{v:.2f} ± {interval.half_width:.2f}"
+            if has_intervals[m.label]:  # marks only leads whose paired interval excludes zero
+                first, second = leads[m.label]
+                if r is first:
+                    text = bold.format(text)
+                elif r is second:
+                    text = underline.format(text)
+            else:  # single runs without per-pair results: rank as the paper does
+                first_v, second_v = ranks[m.label]
+                if first_v is not None and round(v, 2) == round(first_v, 2):
+                    text = bold.format(text)
+                elif second_v is not None and round(v, 2) == round(second_v, 2):
+                    text = underline.format(text)
             line.append(text)
+        if with_diff:
+            for m in spec.report_metrics:
+                d = r.differences.get(m.label)
+                line.append("-" if d is None else f"{d.estimate:+.2f} [{d.low:+.2f}, {d.high:+.2f}]"
+                            + ("" if d.excludes_zero() else " tie"))
         body.append(line)
     return header, body
+
+
+def detectable_difference(spec: SweepSpec, rows: list[Row]) -> str | None:
+    """The smallest difference this benchmark resolves: the median half-width of the paired intervals."""
+    parts = []
+    for m in spec.report_metrics:
+        widths = [r.differences[m.label].half_width for r in rows if r.differences.get(m.label) is not None]
+        if widths:
+            parts.append(f"{m.label} {float(np.median(widths)):.2f}")
+    if not parts:
+        return None
+    return (f"Smallest difference these runs resolve (median half-width of the 95% paired intervals against "
+            f"{spec.compare_to}): " + ", ".join(parts) + ". Values: mean ± half-width of the 95% interval over "
+            "seeds and test pairs; bold/underline only where a lead's interval excludes zero.")
 
 
 def markdown_table(spec: SweepSpec, rows: list[Row]) -> str:
     header, body = _cells(rows, spec, "**{}**", "<u>{}</u>")
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(line) + " |" for line in body]
-    return "\n".join(lines)
+    note = detectable_difference(spec, rows)
+    return "\n".join(lines + ([] if note is None else ["", note]))
 
 
 def latex_table(spec: SweepSpec, rows: list[Row]) -> str:
     header, body = _cells(rows, spec, r"\textbf{{{}}}", r"\underline{{{}}}")
 
     def esc(s: str) -> str:
-        return s.replace("_", r"\_").replace("%", r"\%").replace("&", r"\&").replace("@", "@")
+        return (s.replace("_", r"\_").replace("%", r"\%").replace("&", r"\&").replace("±", r"$\pm$")
+                .replace("Δ", r"$\Delta$"))
 
     n_desc = len(header) - len(spec.report_metrics)
     lines = [r"\begin{tabular}{" + "l" + "c" * (n_desc - 1) + "r" * len(spec.report_metrics) + "}", r"\toprule",

@@ -96,6 +96,7 @@ class SweepSpec:
     replicates: int = 1
     report_layout: str = "terms"
     report_metrics: tuple[ReportMetric, ...] = DEFAULT_REPORT_METRICS
+    compare_to: str | None = None  # report: paired differences of every cell against this one
 
     @property
     def is_grid(self) -> bool:
@@ -163,6 +164,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     if not isinstance(raw, dict):
         raise _fail(path, "a sweep file is a mapping (name, base, metric, grid or search, ...)")
     known = {"name", "kind", "base", "metric", "direction", "storage", "runs_dir", "budget", "fixed", "replicates",
+             "compare_to",
              "scales", "grid", "search", "sampler_seed", "pruner", "heartbeat", "max_retry", "report"}
     unknown = set(raw) - known
     if unknown:
@@ -245,6 +247,9 @@ def load_spec(path: str | Path) -> SweepSpec:
                           f"{interval}, {grace}, {max_retry}")
     report = raw.get("report") or {}
     layout = str(report.get("layout", "terms" if cells else "params"))
+    compare_to = report.get("compare_to", raw.get("compare_to"))
+    if compare_to is not None and str(compare_to) not in {c.name for c in cells}:
+        raise _fail(path, f"compare_to {compare_to!r}: not a grid cell; the cells are {[c.name for c in cells]}")
     if layout not in REPORT_LAYOUTS:
         raise _fail(path, f"report.layout {layout!r}: one of {REPORT_LAYOUTS}")
     metrics = tuple(_report_metric(path, m) for m in report.get("metrics", [])) or DEFAULT_REPORT_METRICS
@@ -259,7 +264,7 @@ def load_spec(path: str | Path) -> SweepSpec:
         fixed=_overrides(path, "fixed", raw.get("fixed")), scales=scales, cells=tuple(cells), params=tuple(params),
         sampler_seed=int(raw.get("sampler_seed", 0)), pruner=pruner,
         heartbeat_interval=interval, grace_period=grace, max_retry=max_retry, report_layout=layout,
-        report_metrics=metrics, replicates=1,
+        report_metrics=metrics, replicates=1, compare_to=None if compare_to is None else str(compare_to),
     ).expanded(replicates, None)
 
 
