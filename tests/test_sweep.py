@@ -11,6 +11,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import optuna
 import pytest
 import yaml
@@ -440,3 +441,46 @@ def test_report_with_replicates_shows_intervals_and_paired_differences(tmp_path:
     assert "Smallest difference these runs resolve" in md
     tex = latex_table(spec, rows)
     assert r"$\pm$" in tex and r"$\Delta$" in tex
+
+
+def _pairs_file(folder: Path, mma: np.ndarray, errors: np.ndarray) -> None:
+    import csv
+
+    folder.mkdir(parents=True, exist_ok=True)
+    rows = [{"kind": "planar", "source": "robotic", "scene": "S", "frame0": str(i),
+             **{f"{k}@{t:g}": f"{v:.6f}" for k in ("rep", "ms", "mma", "mha") for t in (1, 3, 5, 10, 20)
+                for v in [mma[i]]}} for i in range(len(mma))]
+    rows += [{"kind": "pose", "source": "robotic", "scene": "S", "frame0": str(i), "pose_error_deg": f"{e:.3f}"}
+             for i, e in enumerate(errors)]
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    with open(folder / "test_pairs.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def test_report_bolds_only_a_lead_whose_paired_interval_excludes_zero(tmp_path: Path, tiny_data: dict) -> None:
+    """Per-pair files with known answers: C is truly better than A and B (0.15 on every pair), A and B are the
+    same distribution: C is bold, nothing is underlined (A vs B is a tie), and A - B's interval holds zero."""
+    grid = [{"name": n, "set": {"model.lr": lr}} for n, lr in (("A", 1e-3), ("B", 2e-3), ("C", 3e-3))]
+    path = write_sweep(tmp_path, tiny_data, grid=grid, replicates=2, report={"compare_to": "A", "metrics": ["MMA AUC"]})
+    spec = load_spec(path)
+    study = open_study(spec)
+    rng = np.random.default_rng(0)
+    pair = rng.uniform(0.3, 0.7, 80)
+    names = [c.name for c in spec.cells]
+    for cell in spec.cells:
+        shift = 0.15 if cell.group == "C" else 0.0
+        mma = np.clip(pair + shift + rng.normal(0, 0.05, 80), 0, 1)
+        folder = tmp_path / "runs" / cell.name
+        _pairs_file(folder, mma, rng.uniform(0, 30, 40))
+        config = trial_config(spec, "tiny", cell.overrides)
+        study.add_trial(optuna.trial.create_trial(
+            params={"cell": cell.name}, distributions={"cell": CategoricalDistribution(names)}, value=0.5,
+            user_attrs={"config": config, "run_dir": str(folder), "test": {"test/planar/mma_auc": 100 * mma.mean()}}))
+    rows = table_rows(spec, study)
+    by_name = {r.name: r for r in rows}
+    assert [r.name for r in rows] == ["A", "B", "C"]
+    assert by_name["C"].differences["MMA AUC"].low > 10 and not by_name["B"].differences["MMA AUC"].excludes_zero()
+    md = markdown_table(spec, rows)
+    assert "| C |" in md and "**" in md.split("| C |")[1].split("\n")[0] and "<u>" not in md
