@@ -313,9 +313,17 @@ def _log_summary_run(spec: SweepSpec, study: optuna.Study, rows: list[Row], out_
 
     project = next((get_dotted(r.trial.user_attrs.get("config", {}), "wandb.project") for r in rows
                     if r.trial is not None), None) or "hykey"
-    header = ["cell", *(rows[0].columns if rows else []), *(m.label for m in spec.report_metrics), "trial",
+    labels = [m.label for m in spec.report_metrics]
+    header = ["cell", *(rows[0].columns if rows else []), *labels, *(f"{label} ±95%" for label in labels),
+              *(f"Δ{label} vs {spec.compare_to}" for label in labels if spec.compare_to), "replicates", "trial",
               "wandb_run_id", "best_checkpoint"]
-    data = [[r.name, *r.columns.values(), *r.metrics.values(), r.trial.number if r.trial else None,
+
+    def width(interval: Interval | None) -> float | None:
+        return None if interval is None else interval.half_width
+
+    data = [[r.name, *r.columns.values(), *r.metrics.values(), *(width(r.intervals.get(label)) for label in labels),
+             *(None if r.differences.get(label) is None else r.differences[label].estimate
+               for label in labels if spec.compare_to), len(r.trials), r.trial.number if r.trial else None,
              r.trial.user_attrs.get("wandb_run_id") if r.trial else None,
              r.trial.user_attrs.get("best_checkpoint") if r.trial else None] for r in rows]
     mode = wandb_mode()
