@@ -202,3 +202,13 @@ def test_checkpoints_carry_their_band_stats_to_evaluate_and_infer(tiny_data: dic
     a = infer_pair(detector, scene, 1, out=tmp_path / "a.png")
     b = infer_pair(detector, scene, 1, out=tmp_path / "b.png", band_stats=str(camera))
     assert a != b
+
+
+def test_compare_shows_intervals_and_marks_no_lead_between_identical_detectors(tiny_data: dict, tmp_path: Path) -> None:
+    root = str(Path(tiny_data["robotic"]).parent)
+    out = evaluate_main(["--compare", "sift", "sift", "--data", root, "--step", "3", "--top-k", "128",
+                         "--max-frames", "6", "--out", str(tmp_path / "eval"), "--no-figures"])
+    assert set(out) == {"sift", "sift-1"} and out["sift"]["overall"] == out["sift-1"]["overall"]
+    table = (tmp_path / "eval" / "compare.md").read_text()
+    assert table.count("±") >= 2 * 4  # every planar AUC of both rows has its interval
+    assert "**" not in table and "<u>" not in table  # the same detector twice: every lead is a tie

@@ -22,6 +22,7 @@ from typing import Any
 from .config_checks import positive_int
 from .data import SceneError
 from .evaluation import EvalConfig, evaluate, make_detector
+from .evaluation.compare import PerPair, difference, interval, per_pair
 from .training import CheckpointError
 
 TABLE_COLUMNS = [("planar/rep_auc", "Rep AUC"), ("planar/ms_auc", "MS AUC"), ("planar/mma_auc", "MMA AUC"),
@@ -37,12 +38,18 @@ def _value(metrics: dict[str, float], key: str) -> float | None:
     return value * (100 if key.startswith("pose/maa") else 1)
 
 
-def format_table(rows: dict[str, dict[str, float]], markdown: bool = True) -> str:
-    """Rows of detectors in the layout of the paper's Tables 2 and 3; best bold, second underlined."""
+def format_table(rows: dict[str, dict[str, float]], markdown: bool = True,
+                 pairs: dict[str, dict[str, PerPair]] | None = None) -> str:
+    """Rows of detectors in the layout of the paper's Tables 2 and 3; best bold, second underlined.
+
+    With ``pairs`` (per detector and column, the per-pair values) each number gets ± the half-width of its 95%
+    interval, and a lead is bold / underlined only when its paired interval over the next detector excludes zero.
+    """
     header = ["detector"] + [name for _, name in TABLE_COLUMNS]
     ranks: dict[str, list[float]] = {}
     for key, _ in TABLE_COLUMNS:
         ranks[key] = sorted({v for m in rows.values() if (v := _value(m, key)) is not None}, reverse=True)
+    leads = {key: _leads(rows, pairs, key) for key, _ in TABLE_COLUMNS} if pairs else {}
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
     for name, metrics in rows.items():
         cells = [name]
@@ -51,14 +58,32 @@ def format_table(rows: dict[str, dict[str, float]], markdown: bool = True) -> st
             if v is None:
                 cells.append("–")
                 continue
-            text = f"{v:.2f}"
-            if markdown and len(rows) > 1 and ranks[key] and v == ranks[key][0]:
+            width = interval(pairs[name][key]) if pairs and pairs.get(name, {}).get(key) else None
+            text = f"{v:.2f}" if width is None else f"{v:.2f} ± {width.half_width:.2f}"
+            if pairs:
+                first, second = leads[key]
+                is_first, is_second = name == first, name == second
+            else:
+                is_first = len(rows) > 1 and bool(ranks[key]) and v == ranks[key][0]
+                is_second = len(rows) > 2 and len(ranks[key]) > 1 and v == ranks[key][1]
+            if markdown and is_first:
                 text = f"**{text}**"
-            elif markdown and len(rows) > 2 and len(ranks[key]) > 1 and v == ranks[key][1]:
+            elif markdown and is_second:
                 text = f"<u>{text}</u>"
             cells.append(text)
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _leads(rows: dict[str, dict[str, float]], pairs: dict[str, dict[str, PerPair]], key: str
+           ) -> tuple[str | None, str | None]:
+    """The best detector if its paired lead over the second excludes zero, and the second likewise."""
+    ranked = sorted((n for n in rows if _value(rows[n], key) is not None), key=lambda n: -_value(rows[n], key))
+    out: list[str | None] = []
+    for i in range(2):
+        lead = difference(pairs[ranked[i]][key], pairs[ranked[i + 1]][key]) if i + 1 < len(ranked) else None
+        out.append(ranked[i] if lead is not None and lead.low > 0 else None)
+    return out[0], out[1] if out[0] is not None else None
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -101,8 +126,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         extra = {k: v for k, v in results["overall"].items() if k.startswith("exact/")}
         if extra:
             print("exact matches (ground-truth depth): " + ", ".join(f"{k} {v:.3f}" for k, v in extra.items()))
-    print("\noverall")
-    text = format_table(table)
+    print("\noverall (± half-width of the 95% interval over the test pairs; bold/underline: paired lead excludes 0)")
+    pairs = {name: {key: per_pair(Path(args.out) / name, key) for key, _ in TABLE_COLUMNS} for name in table}
+    text = format_table(table, pairs=pairs)
     print(text)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
