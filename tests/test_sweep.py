@@ -484,3 +484,5 @@ def test_report_bolds_only_a_lead_whose_paired_interval_excludes_zero(tmp_path: 
     assert by_name["C"].differences["MMA AUC"].low > 10 and not by_name["B"].differences["MMA AUC"].excludes_zero()
     md = markdown_table(spec, rows)
     assert "| C |" in md and "**" in md.split("| C |")[1].split("\n")[0] and "<u>" not in md
+    paths = write_report(spec, study, tmp_path / "report", log_wandb=False)  # the plot with error bars
+    assert paths["plot"].stat().st_size > 10_000

@@ -234,12 +234,20 @@ def plot(spec: SweepSpec, study: optuna.Study, rows: list[Row], path: Path) -> P
     schedule = spec.report_layout == "schedule"
     fig, axes = plt.subplots(1, 2 if schedule else 1, figsize=(12 if schedule else 8, 4), squeeze=False)
     ax = axes[0, 0]
-    values = [r.trial.value if r.trial is not None and r.trial.value is not None else 0.0 for r in rows]
     colours = ["tab:blue" if r.trial is not None else "lightgrey" for r in rows]
-    ax.bar(range(len(rows)), values, color=colours)
+    first = spec.report_metrics[0].label
+    if any(r.intervals.get(first) is not None for r in rows):  # replicates with per-pair results: error bars
+        values = [r.metrics[first] or 0.0 for r in rows]
+        errors = [r.intervals[first].half_width if r.intervals.get(first) is not None else 0.0 for r in rows]
+        ax.bar(range(len(rows)), values, color=colours, yerr=errors, capsize=4)
+        ax.set_ylabel(f"{first} (mean, 95% interval over seeds and pairs)")
+        ax.set_title(f"{study.study_name}: test {first} per cell (grey: not finished)")
+    else:
+        values = [r.trial.value if r.trial is not None and r.trial.value is not None else 0.0 for r in rows]
+        ax.bar(range(len(rows)), values, color=colours)
+        ax.set_ylabel(spec.metric)
+        ax.set_title(f"{study.study_name}: {spec.metric} per trial (grey: not finished)")
     ax.set_xticks(range(len(rows)), [r.label for r in rows], rotation=35, ha="right", fontsize=8)
-    ax.set_ylabel(spec.metric)
-    ax.set_title(f"{study.study_name}: {spec.metric} per trial (grey: not finished)")
     if schedule:
         ax2 = axes[0, 1]
         key = next((m.label for m in spec.report_metrics if "maa@10" in m.key), spec.report_metrics[-1].label)
