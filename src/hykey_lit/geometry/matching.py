@@ -13,23 +13,16 @@ import torch
 from torch import Tensor
 
 
-def mutual_nearest_indices(distance: Tensor, threshold: float = float("inf"), largest: bool = False) -> Tensor:
+def mutual_nearest_indices(distance: Tensor, threshold: float = float("inf")) -> Tensor:
     """(B, N, M) distances -> (B, N) long: the column j that is row i's mutual nearest neighbour with
-    distance < ``threshold``, or -1. ``largest``: the entries are similarities (the largest is nearest; no
-    threshold). Ties go to the lowest index."""
+    distance < ``threshold``, or -1. Ties go to the lowest index (the rule of ``mutual_nearest_blocks``)."""
     b, n, m = distance.shape
-    if n == 0 or m == 0:
-        return torch.full((b, n), -1, dtype=torch.long, device=distance.device)
-    # min/max with indices run ~2.5x faster than argmin/argmax on a CPU (torch 2.13, 1024 x 1024)
-    reduce = torch.max if largest else torch.min
-    best, best01 = reduce(distance, dim=2)
-    best10 = reduce(distance, dim=1).indices
-    back = best10.gather(1, best01)
-    rows = torch.arange(n, device=distance.device).unsqueeze(0)
-    keep = back == rows
-    if not largest:
-        keep &= best < threshold
-    return torch.where(keep, best01, torch.full_like(best01, -1))
+    out = torch.full((b, n), -1, dtype=torch.long, device=distance.device)
+    for i, matrix in enumerate(distance):
+        index, value = mutual_nearest_blocks(lambda r0, r1, d=matrix: d[r0:r1], n, m,
+                                             device=distance.device)
+        out[i] = torch.where(value < threshold, index, out[i])
+    return out
 
 
 def mutual_nearest(distance: Tensor, threshold: float = float("inf")) -> Tensor:
