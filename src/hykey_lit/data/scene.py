@@ -59,6 +59,7 @@ class Scene:
     white: Reference | None = None
     dark: Reference | None = None
     has_depth: bool = False
+    values_checked: bool = False  # every frame's values were checked at open (else each frame is, when read)
     _references: tuple[torch.Tensor, torch.Tensor] | None = field(default=None, repr=False)
 
     @property
@@ -95,7 +96,8 @@ class Scene:
         """Frame ``i`` demosaiced (or read as a cube), in counts (or reflectance with radiometric on)."""
         path = self.frame_path(i)
         frame = load_frame(path, self.frame_shape)
-        check_counts(path, frame)
+        if not self.values_checked:
+            check_counts(path, frame)
         cube = self._as_cube(frame)
         if self.radiometric:
             cube = self._calibrate(cube, self.frame_ids[i])
@@ -285,6 +287,7 @@ def open_scene(
 
     shape, dtype = _frame_header(files[0])
     _check_frame_shape(files[0], shape, kind)
+    cube_size = (shape[0] // MOSAIC, shape[1] // MOSAIC) if len(shape) == 2 else (shape[0], shape[1])
     total = 0
     for f in files:
         f_shape, f_dtype = _frame_header(f)
@@ -348,7 +351,6 @@ def open_scene(
     calibration = None
     if calib_file.exists() or robotic:
         calibration = read_calibration(calib_file)
-        cube_size = (shape[0] // MOSAIC, shape[1] // MOSAIC) if len(shape) == 2 else (shape[0], shape[1])
         check_intrinsics(calib_file, calibration.camera_matrix, cube_size)
 
     has_depth = (path / "depth").is_dir()
@@ -357,7 +359,6 @@ def open_scene(
             depth_file = path / "depth" / f"{fid:08d}.npy"
             if not depth_file.exists():
                 raise SceneError(depth_file, "missing depth map for this frame")
-            cube_size = (shape[0] // MOSAIC, shape[1] // MOSAIC) if len(shape) == 2 else (shape[0], shape[1])
             depth_shape, _ = _frame_header(depth_file)
             if depth_shape != cube_size:
                 raise SceneError(depth_file, f"depth map of shape {depth_shape}, the cube is {cube_size}")
@@ -371,4 +372,4 @@ def open_scene(
 
     return Scene(path=path, kind=kind, frame_ids=frame_ids, frame_shape=shape, calibration=calibration,
                  band_stats=band_stats, radiometric=radiometric, poses=poses, exposures=exposures,
-                 white=white, dark=dark, has_depth=has_depth)
+                 white=white, dark=dark, has_depth=has_depth, values_checked=check_values)
