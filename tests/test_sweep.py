@@ -450,7 +450,7 @@ def _pairs_file(folder: Path, mma: np.ndarray, errors: np.ndarray) -> None:
     rows = [{"kind": "planar", "source": "robotic", "scene": "S", "frame0": str(i),
              **{f"{k}@{t:g}": f"{v:.6f}" for k in ("rep", "ms", "mma", "mha") for t in (1, 3, 5, 10, 20)
                 for v in [mma[i]]}} for i in range(len(mma))]
-    rows += [{"kind": "pose", "source": "robotic", "scene": "S", "frame0": str(i), "pose_error_deg": f"{e:.3f}"}
+    rows += [{"kind": "pose", "source": "robotic", "scene": "S", "frame0": str(i), "error_deg": f"{e:.3f}"}
              for i, e in enumerate(errors)]
     columns = list(dict.fromkeys(k for r in rows for k in r))
     with open(folder / "test_pairs.csv", "w", newline="") as f:

@@ -165,7 +165,7 @@ def test_checkpoint_rebuilds_the_module(tiny_data: dict, tmp_path: Path) -> None
     with open(tmp_path / "tiny" / "test_pairs.csv") as f:
         pairs = list(csv.DictReader(f))
     planar = [float(r["mma@3"]) for r in pairs if r["kind"] == "planar"]
-    pose = [float(r["pose_error_deg"]) for r in pairs if r["kind"] == "pose"]
+    pose = [float(r["error_deg"]) for r in pairs if r["kind"] == "pose"]
     assert len(planar) == results["test/planar/pairs"] and len(pose) == results["test/pose/pairs"] > 0
     assert sum(planar) / len(planar) == pytest.approx(results["test/planar/mma@3"])
     assert sum(e <= 10 for e in pose) / len(pose) == pytest.approx(results["test/pose/maa@10"])

@@ -23,6 +23,7 @@ from .config_checks import positive_int
 from .data import SceneError
 from .evaluation import EvalConfig, evaluate, make_detector
 from .evaluation.compare import PerPair, difference, interval, per_pair
+from .metrics.intervals import significant_leads
 from .training import CheckpointError
 
 TABLE_COLUMNS = [("planar/rep_auc", "Rep AUC"), ("planar/ms_auc", "MS AUC"), ("planar/mma_auc", "MMA AUC"),
@@ -79,11 +80,7 @@ def _leads(rows: dict[str, dict[str, float]], pairs: dict[str, dict[str, PerPair
            ) -> tuple[str | None, str | None]:
     """The best detector if its paired lead over the second excludes zero, and the second likewise."""
     ranked = sorted((n for n in rows if _value(rows[n], key) is not None), key=lambda n: -_value(rows[n], key))
-    out: list[str | None] = []
-    for i in range(2):
-        lead = difference(pairs[ranked[i]][key], pairs[ranked[i + 1]][key]) if i + 1 < len(ranked) else None
-        out.append(ranked[i] if lead is not None and lead.low > 0 else None)
-    return out[0], out[1] if out[0] is not None else None
+    return significant_leads(ranked, lambda a, b: difference(pairs[a][key], pairs[b][key]))
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:

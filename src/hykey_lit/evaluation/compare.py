@@ -9,8 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..metrics import THRESHOLDS, threshold_auc
-from ..metrics.intervals import Interval, hierarchical_bootstrap, paired_difference
+from ..metrics.intervals import Interval, hierarchical_bootstrap, pair_kind, pair_value, paired_difference
 
 PerPair = dict[tuple[str, ...], float]
 
@@ -24,16 +23,13 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 def per_pair(out_dir: Path, key: str) -> PerPair:
     """{pair id: value} of one table column (``planar/<m>_auc`` in %, ``pose/maa@t`` as 0 / 100)."""
-    if key.startswith("planar/") and key.endswith("_auc"):
-        metric = key[len("planar/"):-len("_auc")]
-        return {(r["scene"], r["frame0"]): threshold_auc([float(r[f"{metric}@{t:g}"]) for t in THRESHOLDS],
-                                                         THRESHOLDS)
-                for r in _rows(out_dir / "planar.csv")}
-    if key.startswith("pose/maa@"):
-        tau = float(key.split("@")[1])
-        return {(r["scene"], r["frame0"], r["frame2"]): 100.0 * (float(r["error_deg"]) <= tau)
-                for r in _rows(out_dir / "pose.csv")}
-    return {}
+    kind = pair_kind(key)
+    if kind is None:
+        return {}
+    rows = _rows(out_dir / ("planar.csv" if kind == "planar" else "pose.csv"))
+    scale = 100.0 if kind == "pose" else 1.0
+    ids = ("scene", "frame0") if kind == "planar" else ("scene", "frame0", "frame2")
+    return {tuple(r[c] for c in ids): scale * value for r in rows if (value := pair_value(key, r)) is not None}
 
 
 def interval(values: PerPair) -> Interval | None:

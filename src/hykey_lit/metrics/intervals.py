@@ -18,10 +18,17 @@ replicates are the remedy.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import re
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
+
+from .auc import threshold_auc
+from .planar import THRESHOLDS
+
+T = TypeVar("T")
 
 Statistic = Callable[[np.ndarray], np.ndarray]  # (R, S, P) resampled values -> (R,) one value per resample
 
@@ -87,3 +94,35 @@ def paired_difference(a: np.ndarray, b: np.ndarray, statistic: Statistic = _mean
                                                                              pairs[:, None, :]])
     estimate = float(statistic(va[None])[0] - statistic(vb[None])[0])
     return _interval(estimate, diff, confidence, min(va.shape[0], vb.shape[0]))
+
+
+def pair_value(key: str, row: dict[str, str]) -> float | None:
+    """One pair's value of a metric whose mean over pairs is the metric, from a per-pair row (``test_pairs.csv``
+    of fit, ``planar.csv`` / ``pose.csv`` of evaluate): ``planar/<m>@<t>`` as a fraction, ``planar/<m>_auc`` in %
+    (the trapezoid is linear: the mean of per-pair AUCs is the AUC of the means), ``pose/maa@<t>`` as 0 / 1.
+    None for a metric that is no mean over pairs (the literature pose AUC, the corner-error AUC)."""
+    key = key.removeprefix("test/")
+    if m := re.fullmatch(r"planar/(rep|ms|mma|mha)@([\d.]+)", key):
+        return float(row[f"{m[1]}@{float(m[2]):g}"])
+    if m := re.fullmatch(r"planar/(rep|ms|mma|mha)_auc", key):
+        return threshold_auc([float(row[f"{m[1]}@{t:g}"]) for t in THRESHOLDS], THRESHOLDS)
+    if m := re.fullmatch(r"pose/maa@([\d.]+)", key):
+        return float(float(row["error_deg"]) <= float(m[1]))
+    return None
+
+
+def pair_kind(key: str) -> str | None:
+    """Which pairs a metric is measured on: ``planar`` or ``pose`` (None: no per-pair metric)."""
+    key = key.removeprefix("test/")
+    return "planar" if key.startswith("planar/") else "pose" if key.startswith("pose/maa@") else None
+
+
+def significant_leads(ranked: Sequence[T], lead: Callable[[T, T], Interval | None]) -> tuple[T | None, T | None]:
+    """For items ranked best first: the first if its paired lead over the second excludes zero (``lead(a, b)``
+    is the interval of a - b), and the second if its lead over the third does too; a lead inside the noise is a
+    tie and names nothing (and no second without a first)."""
+    out: list[T | None] = []
+    for i in range(2):
+        interval = lead(ranked[i], ranked[i + 1]) if i + 1 < len(ranked) else None
+        out.append(ranked[i] if interval is not None and interval.low > 0 else None)
+    return out[0], out[1] if out[0] is not None else None

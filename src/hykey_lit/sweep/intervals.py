@@ -4,17 +4,23 @@ trial's run folder) resampled over seeds and pairs (``hykey_lit.metrics.interval
 from __future__ import annotations
 
 import csv
-import re
+import functools
 from pathlib import Path
 
 import numpy as np
 from optuna.trial import FrozenTrial
 
-from ..metrics import THRESHOLDS, threshold_auc
-from ..metrics.intervals import Interval, hierarchical_bootstrap, paired_difference
+from ..metrics.intervals import Interval, hierarchical_bootstrap, pair_kind, pair_value, paired_difference
 from .spec import ReportMetric
 
 PairKey = tuple[str, str, str, str]  # kind, source, scene, frame0
+
+
+@functools.lru_cache(maxsize=256)
+def _read(path: str, mtime_ns: int) -> dict[PairKey, dict[str, str]]:
+    """One file read once per report (keyed on its modification time, so a rewritten file is read again)."""
+    with open(path, newline="") as f:
+        return {(r["kind"], r["source"], r["scene"], r["frame0"]): r for r in csv.DictReader(f)}
 
 
 def read_pairs(trial: FrozenTrial) -> dict[PairKey, dict[str, str]] | None:
@@ -23,58 +29,29 @@ def read_pairs(trial: FrozenTrial) -> dict[PairKey, dict[str, str]] | None:
     path = Path(run_dir) / "test_pairs.csv" if run_dir else None
     if path is None or not path.is_file():
         return None
-    with open(path, newline="") as f:
-        return {(r["kind"], r["source"], r["scene"], r["frame0"]): r for r in csv.DictReader(f)}
+    return _read(str(path), path.stat().st_mtime_ns)
 
 
-def pair_values(metric: ReportMetric, rows: dict[PairKey, dict[str, str]], keys: list[PairKey]) -> np.ndarray | None:
-    """One value per pair whose mean is the metric (times its scale), or None for a metric that is no mean over
-    pairs (the literature pose AUC, the corner-error AUC)."""
-    planar = re.fullmatch(r"test/planar/(rep|ms|mma|mha)@([\d.]+)", metric.key)
-    auc = re.fullmatch(r"test/planar/(rep|ms|mma|mha)_auc", metric.key)
-    maa = re.fullmatch(r"test/pose/maa@([\d.]+)", metric.key)
-    if planar:
-        column = f"{planar[1]}@{float(planar[2]):g}"
-        return np.array([float(rows[k][column]) for k in keys if k[0] == "planar"]) * metric.scale
-    if auc:  # the trapezoid is linear: the mean of per-pair AUCs is the AUC of the means
-        return np.array([threshold_auc([float(rows[k][f"{auc[1]}@{t:g}"]) for t in THRESHOLDS], THRESHOLDS)
-                         for k in keys if k[0] == "planar"]) * metric.scale
-    if maa:
-        return np.array([float(float(rows[k]["pose_error_deg"]) <= float(maa[1])) for k in keys
-                         if k[0] == "pose"]) * metric.scale
-    return None
-
-
-def cell_values(metric: ReportMetric, trials: list[FrozenTrial]) -> np.ndarray | None:
-    """(replicates, pairs) values of a cell on the pairs every replicate was tested on, or None."""
-    runs = [read_pairs(t) for t in trials]
-    if not runs or any(r is None for r in runs):
+def shared_values(metric: ReportMetric, *cells: list[FrozenTrial]) -> list[np.ndarray] | None:
+    """Per cell a (replicates, pairs) array of the metric's per-pair values (times its scale), on the pairs every
+    replicate of every cell was tested on; None when a run kept no per-pair values or the metric is no mean
+    over pairs."""
+    kind = pair_kind(metric.key)
+    runs = [[read_pairs(t) for t in trials] for trials in cells]
+    if kind is None or any(not r or any(x is None for x in r) for r in runs):
         return None
-    keys = sorted(set.intersection(*(set(r) for r in runs)))
-    per_run = [pair_values(metric, r, keys) for r in runs]
-    if any(v is None or v.size == 0 for v in per_run):
+    keys = sorted(set.intersection(*(set(x) for r in runs for x in r)))
+    keys = [k for k in keys if k[0] == kind]
+    if not keys:
         return None
-    return np.stack(per_run)
-
-
-def aligned(metric: ReportMetric, a: list[FrozenTrial], b: list[FrozenTrial]) -> tuple[np.ndarray, np.ndarray] | None:
-    """Both cells' values on the pairs all their replicates share (for a paired difference)."""
-    runs_a, runs_b = [read_pairs(t) for t in a], [read_pairs(t) for t in b]
-    if not runs_a or not runs_b or any(r is None for r in runs_a + runs_b):
-        return None
-    keys = sorted(set.intersection(*(set(r) for r in runs_a + runs_b)))
-    va = [pair_values(metric, r, keys) for r in runs_a]
-    vb = [pair_values(metric, r, keys) for r in runs_b]
-    if any(v is None or v.size == 0 for v in va + vb):
-        return None
-    return np.stack(va), np.stack(vb)
+    return [np.array([[pair_value(metric.key, x[k]) for k in keys] for x in r]) * metric.scale for r in runs]
 
 
 def cell_interval(metric: ReportMetric, trials: list[FrozenTrial]) -> Interval | None:
-    values = cell_values(metric, trials)
-    return None if values is None else hierarchical_bootstrap(values)
+    values = shared_values(metric, trials)
+    return None if values is None else hierarchical_bootstrap(values[0])
 
 
 def difference_interval(metric: ReportMetric, a: list[FrozenTrial], b: list[FrozenTrial]) -> Interval | None:
-    pair = aligned(metric, a, b)
-    return None if pair is None else paired_difference(*pair)
+    values = shared_values(metric, a, b)
+    return None if values is None else paired_difference(*values)

@@ -17,7 +17,7 @@ import optuna
 from optuna.trial import FrozenTrial, TrialState
 
 from ..losses.terms import PAPER_WEIGHTS
-from ..metrics.intervals import Interval
+from ..metrics.intervals import Interval, significant_leads
 from .intervals import cell_interval, difference_interval
 from .spec import SCALES, SweepSpec
 from .study import ERROR, cell_of, trials_by_state
@@ -132,16 +132,7 @@ def _significant_leads(rows: list[Row], metric: Any) -> tuple[Row | None, Row | 
     """With intervals: the best row if its paired lead over the second excludes zero, and the second if its lead
     over the third does; a lead inside the noise is a tie and marks nothing."""
     ranked = sorted((r for r in rows if r.metrics[metric.label] is not None), key=lambda r: -r.metrics[metric.label])
-    leads: list[Row | None] = []
-    for i in range(2):
-        if i + 1 >= len(ranked):
-            leads.append(None)
-            continue
-        lead = difference_interval(metric, ranked[i].trials, ranked[i + 1].trials)
-        leads.append(ranked[i] if lead is not None and lead.low > 0 else None)
-    if leads[0] is None:
-        leads[1] = None  # no second place without a first
-    return leads[0], leads[1]
+    return significant_leads(ranked, lambda a, b: difference_interval(metric, a.trials, b.trials))
 
 
 def _cells(rows: list[Row], spec: SweepSpec, bold: str, underline: str) -> tuple[list[str], list[list[str]]]:

@@ -361,7 +361,7 @@ class HyKeyLitModule(L.LightningModule):
             if rows is not None:
                 rows.append({"kind": "pose", "source": batch["source"][row], "scene": batch["scene"][row],
                              "frame0": int(batch["frame0"][row]), "frame2": int(batch["frame2"][j]),
-                             "matches": len(m), "pose_error_deg": errors[-1]})
+                             "matches": len(m), "error_deg": errors[-1]})
         if errors:
             pose.update(errors)
 
