@@ -153,3 +153,54 @@ def test_tiny_data_reads_with_open_scene_and_the_datamodule(tiny_data: dict) -> 
     from hykey_lit.models import intensity_mask
 
     assert not intensity_mask(batch["image0"])[:, 0, 0, 0].any()
+
+
+def _neighbour_motion(poses: list[np.ndarray]) -> np.ndarray:
+    """Rotation (deg) between consecutive camera-to-world poses."""
+    from hykey_lit.data.poses import relative_pose
+
+    angles = []
+    for a, b in zip(poses[:-1], poses[1:]):
+        r, _ = relative_pose(a, b)
+        angles.append(np.degrees(np.arccos(np.clip((np.trace(r) - 1) / 2, -1, 1))))
+    return np.asarray(angles)
+
+
+@pytest.mark.parametrize("kind", ["sweep", "trocar"])
+def test_a_longer_scene_moves_as_much_per_frame_as_a_short_one(kind: str) -> None:
+    from hykey_lit.synth.trajectories import hemisphere_sweep, trocar_path
+
+    target = np.array([0.0, 0.0, 0.02])
+
+    def path(n: int, cycles: float) -> list[np.ndarray]:
+        rng = np.random.default_rng(3)
+        if kind == "sweep":
+            return hemisphere_sweep(target, 0.12, n, rng, cycles=cycles)
+        return trocar_path(target, n, rng, cycles=cycles)
+
+    short, long = _neighbour_motion(path(40, 1.0)), _neighbour_motion(path(112, 111 / 39))
+    stretched = _neighbour_motion(path(112, 1.0))  # the same path in more frames: slower per frame
+    assert np.median(long) == pytest.approx(np.median(short), rel=0.25)
+    assert np.median(stretched) < 0.6 * np.median(short)
+    # the first 40 frames of a long sweep start where the short one does
+    np.testing.assert_allclose(path(112, 111 / 39)[0], path(40, 1.0)[0], atol=1e-12)
+
+
+def test_demo_preset_has_the_test_pairs_its_intervals_need() -> None:
+    """Issue 17: >= 600 planar and >= 600 real (posed) test pairs at the demo config's partner offset."""
+    import yaml
+
+    from hykey_lit.fit import packaged_config
+    from hykey_lit.synth.generate import PRESETS
+
+    data = yaml.safe_load(Path(packaged_config("demo")).read_text())["data"]
+    preset = PRESETS[data["synthetic"]]
+    offset = data["eval_partner_offset"]
+    test = [s for s in preset.robotic if s.split == "test"]
+    posed = sum(max(s.frames - offset, 0) for s in test)
+    planar = sum(s.frames for s in test) + sum(s.frames for s in preset.invivo if s.split == "test")
+    assert data["test_frames"] is None or data["test_frames"] >= max(planar, posed)
+    assert posed >= 600 and planar >= 600
+    # the long test scenes keep the training scenes' motion per frame, so the offset means the same there
+    train = next(s for s in preset.robotic if s.split == "train")
+    assert all(abs((s.frames - 1) / s.cycles - (train.frames - 1) / train.cycles) < 1e-9 for s in test)

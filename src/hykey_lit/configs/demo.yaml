@@ -29,8 +29,8 @@ data:
   batch_size: 6
   frames_per_epoch: 240
   val_frames: 24
-  test_frames: 60
+  test_frames: null           # all: 712 planar pairs, 636 with a real partner (docs/expected_numbers.md)
   partner_stride: 2
   partner_max_offset: 8
-  eval_partner_offset: 4
+  eval_partner_offset: 6      # ~16 deg between real partners: where SIFT's pose is best on these cubes
   num_workers: 2

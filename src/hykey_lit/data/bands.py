@@ -25,3 +25,8 @@ WAVELENGTHS_NM = _CELL_WAVELENGTHS.reshape(-1)[RAW_INDEX]
 PSEUDO_RGB_BANDS = (15, 8, 0)
 # The band HSI intrinsics were calibrated on (545 nm).
 CALIBRATION_BAND = 9
+
+# The real camera's raw-count 99th percentiles per band and its dark level (SPEC Part B 1.5: 1st percentiles
+# 10-13 counts): where the synthetic generator and the converter put their counts.
+RAW_P99_COUNTS = np.array([504, 577, 605, 674, 702, 761, 793, 788, 728, 747, 762, 806, 869, 917, 1020, 1023.0])
+DARK_COUNTS = 10.0

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from ..data.bands import RAW_P99_COUNTS
 from ..data.calibration import CameraCalibration
 from ..data.demosaic import mosaic_from_cube
 from ..data.writers import SceneWriter, write_calibration_folder, write_split
@@ -24,9 +25,12 @@ from .surface import HeightMap, Surface
 from .tissue import make_textures
 from .trajectories import handheld_path, hemisphere_sweep, trocar_path
 
-GENERATOR_VERSION = 2
+# v3: the demo's test scenes are 112 frames long (>= 600 real pairs at the demo's partner offset of 6), the blood
+# content has 6 mm and 2.3 mm mottling (tissue.MOTTLE), highlights have 0.4 of their former strength
+# (render.Lighting): pose is measurable on the demo cubes (docs/expected_numbers.md, "The demo benchmark").
+GENERATOR_VERSION = 3
 # The real camera's raw 99th percentiles per band (SPEC Part B 1.5): exposure is set to land near them.
-REAL_RAW_HI = np.array([504, 577, 605, 674, 702, 761, 793, 788, 728, 747, 762, 806, 869, 917, 1020, 1023.0])
+REAL_RAW_HI = RAW_P99_COUNTS
 ILLUMINANTS = {"lap": "kinoton_75p_xenon", "surg": "cie_led_b3"}
 
 
@@ -38,6 +42,7 @@ class SceneSpec:
     trajectory: str  # close, far, trocar, handheld
     split: str
     frames: int
+    cycles: float = 1.0  # path length in units of the 40-frame path: a longer scene, same motion per frame
 
     def name(self, index: int) -> str:
         """``{organ}_{lighting}_{trajectory}_acquisition_{YYYY-MM-DD_HH-MM-SS}``, a distinct time per index."""
@@ -57,10 +62,16 @@ class Preset:
     extra: dict = field(default_factory=dict)
 
 
-def _organ_scenes(organs: dict[str, tuple[str, str]], combos: tuple[tuple[str, str], ...], frames: int
-                  ) -> tuple[SceneSpec, ...]:
-    return tuple(SceneSpec(tag, kind, light, traj, split, frames)
-                 for tag, (kind, split) in organs.items() for light, traj in combos)
+def _organ_scenes(organs: dict[str, tuple[str, str]], combos: tuple[tuple[str, str], ...], frames: int,
+                  long_test: int | None = None) -> tuple[SceneSpec, ...]:
+    """One scene per organ and (lighting, trajectory); with ``long_test``, test scenes have that many frames
+    along a path as much longer (the same motion between neighbouring frames as the others)."""
+    def spec(tag: str, kind: str, split: str, light: str, traj: str) -> SceneSpec:
+        if long_test and split == "test":
+            return SceneSpec(tag, kind, light, traj, split, long_test, cycles=(long_test - 1) / (frames - 1))
+        return SceneSpec(tag, kind, light, traj, split, frames)
+
+    return tuple(spec(tag, kind, split, light, traj) for tag, (kind, split) in organs.items() for light, traj in combos)
 
 
 def _patients(splits: dict[str, str], frames: int) -> tuple[SceneSpec, ...]:
@@ -79,7 +90,7 @@ PRESETS = {
                    _organ_scenes({"K1": ("kidney", "train"), "K3": ("kidney", "train"), "L3": ("liver", "train"),
                                   "K2": ("kidney", "val"), "L2": ("liver", "val"),
                                   "K4": ("kidney", "test"), "L1": ("liver", "test")},
-                                 (("lap", "close"), ("surg", "far"), ("lap", "trocar")), 40),
+                                 (("lap", "close"), ("surg", "far"), ("lap", "trocar")), 40, long_test=112),
                    _patients({"P1": "train", "P2": "train", "P3": "train", "P4": "train", "P5": "val",
                               "P6": "test"}, 40)),
     # the paper's cube size and many frames; for GPU runs (hours to generate on a CPU)
@@ -96,11 +107,11 @@ PRESETS = {
 
 def _poses(spec: SceneSpec, target: np.ndarray, rng: np.random.Generator) -> list[np.ndarray]:
     if spec.trajectory == "close":
-        return hemisphere_sweep(target, rng.uniform(0.10, 0.14), spec.frames, rng)
+        return hemisphere_sweep(target, rng.uniform(0.10, 0.14), spec.frames, rng, cycles=spec.cycles)
     if spec.trajectory == "far":
-        return hemisphere_sweep(target, rng.uniform(0.20, 0.26), spec.frames, rng)
+        return hemisphere_sweep(target, rng.uniform(0.20, 0.26), spec.frames, rng, cycles=spec.cycles)
     if spec.trajectory == "trocar":
-        return trocar_path(target, spec.frames, rng)
+        return trocar_path(target, spec.frames, rng, cycles=spec.cycles)
     return handheld_path(target, spec.frames, rng)
 
 

@@ -15,11 +15,12 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..data.bands import DARK_COUNTS
 from ..data.writers import quantise_counts
 from .spectra import band_integrals, load_tables
 from .surface import HeightMap, ray_cast
 
-DARK_LEVEL = 10.0  # counts: the real camera's 1st percentile is 10-13 counts (SPEC Part B 1.5)
+DARK_LEVEL = DARK_COUNTS  # the real camera's 1st percentile is 10-13 counts (SPEC Part B 1.5)
 READ_NOISE = 1.2  # counts
 ELECTRONS_PER_COUNT = 6.0
 
@@ -34,7 +35,9 @@ def intrinsics(height: int, width: int) -> np.ndarray:
 class Lighting:
     kind: str  # "lap" (light at the camera) or "surg" (overhead)
     illuminant: str
-    specular: float = 0.5
+    # generator v3: 0.2 (was 0.5). Highlights still saturate at the lobe's peak, but at 0.5 their moving edges
+    # were a third of SIFT's matches on the demo cubes (docs/expected_numbers.md, "The demo benchmark").
+    specular: float = 0.2
     shininess: float = 90.0
     direction: tuple[float, float, float] = (0.25, -0.15, 1.0)  # towards the overhead light, world frame
     ambient: float = 0.08

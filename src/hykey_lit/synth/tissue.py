@@ -64,6 +64,12 @@ def reflectance_spectra(composition: np.ndarray, scattering_class: str) -> np.nd
     return diffuse_reflectance(absorption(b, s, w, f, c), reduced_scattering(f, b, scattering_class))
 
 
+# Generator v3: 6 mm and 2.3 mm mottling of the blood content (noise cells across the 32 cm texture), the fine
+# texture of real parenchyma and fat that gives a detector something to hold on to between vessels.
+MOTTLE_SCALES = (56, 140)
+MOTTLE = 1.0  # standard deviation of log blood content from the mottling
+
+
 def _smooth_noise(rng: np.random.Generator, size: int, scales: tuple[int, ...] = (4, 9, 22)) -> np.ndarray:
     """Zero-mean, unit-ish noise with structure at several scales."""
     total = np.zeros((size, size))
@@ -138,7 +144,8 @@ def make_textures(surface: Surface, rng: np.random.Generator, size: int = 512, e
     organ = surface.organ_mask(xx, yy).numpy()
     b0, s0, f0, w0, c0, scattering_class = _ORGAN_BASE[surface.kind]
     n1, n2, n3 = (_smooth_noise(rng, size) for _ in range(3))
-    blood = organ * b0 * np.exp(0.25 * n1) + (1 - organ) * 0.012 * np.exp(0.3 * n2)
+    mottle = MOTTLE * _smooth_noise(rng, size, MOTTLE_SCALES) if MOTTLE else 0.0
+    blood = organ * b0 * np.exp(0.25 * n1 + mottle) + (1 - organ) * 0.012 * np.exp(0.3 * n2 + mottle)
     sat = np.clip(organ * (s0 + 0.06 * n2) + (1 - organ) * (0.8 + 0.05 * n3), 0.05, 0.99)
     fat = np.clip(organ * f0 + (1 - organ) * (0.55 + 0.12 * n3), 0, 0.9)
     water = organ * w0 + (1 - organ) * 0.25

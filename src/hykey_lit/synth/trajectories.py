@@ -25,12 +25,14 @@ def look_at(centre: np.ndarray, target: np.ndarray, up: np.ndarray | None = None
 
 
 def hemisphere_sweep(target: np.ndarray, radius: float, n: int, rng: np.random.Generator,
-                     sweep_deg: float = 100.0) -> list[np.ndarray]:
-    """Camera on a sphere around ``target``: azimuth sweeps ``sweep_deg``, elevation waves between 55 and 80 deg."""
+                     sweep_deg: float = 100.0, cycles: float = 1.0) -> list[np.ndarray]:
+    """Camera on a sphere around ``target``: azimuth sweeps ``cycles * sweep_deg`` (at most 360), elevation waves
+    between 55 and 80 deg. ``cycles`` > 1 makes a longer scene at the same motion between neighbouring frames."""
     az0 = rng.uniform(0, 2 * np.pi)
     t = np.linspace(0, 1, n)
-    azimuth = az0 + np.radians(sweep_deg) * t
-    elevation = np.radians(67.5 + 12.5 * np.sin(2 * np.pi * t * rng.uniform(0.8, 1.5) + rng.uniform(0, np.pi)))
+    azimuth = az0 + np.radians(min(sweep_deg * cycles, 360.0)) * t
+    wave = rng.uniform(0.8, 1.5) * cycles
+    elevation = np.radians(67.5 + 12.5 * np.sin(2 * np.pi * t * wave + rng.uniform(0, np.pi)))
     poses = []
     for az, el in zip(azimuth, elevation):
         c = target + radius * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
@@ -38,10 +40,12 @@ def hemisphere_sweep(target: np.ndarray, radius: float, n: int, rng: np.random.G
     return poses
 
 
-def trocar_path(target: np.ndarray, n: int, rng: np.random.Generator, height: float = 0.2) -> list[np.ndarray]:
-    """Remote centre of motion: the scope pivots about a fixed trocar point above the organ and slides in/out."""
+def trocar_path(target: np.ndarray, n: int, rng: np.random.Generator, height: float = 0.2, cycles: float = 1.0
+                ) -> list[np.ndarray]:
+    """Remote centre of motion: the scope pivots about a fixed trocar point above the organ and slides in/out;
+    ``cycles`` as in `hemisphere_sweep`."""
     rcm = target + np.array([rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), height])
-    t = np.linspace(0, 1, n)
+    t = np.linspace(0, cycles, n)
     tilt_x = np.radians(15) * np.sin(2 * np.pi * t + rng.uniform(0, np.pi))
     tilt_y = np.radians(15) * np.sin(2 * np.pi * 0.7 * t + rng.uniform(0, np.pi))
     insertion = 0.06 + 0.025 * np.sin(2 * np.pi * 1.3 * t)
