@@ -9,6 +9,7 @@ metric: val/score
 direction: maximize
 storage: sqlite:///runs/sweeps/epi_warmup.db
 budget: {trials: 7}
+replicates: 3
 heartbeat: {interval: 30, grace: 120}
 fixed:
   model.weights: {pk: 0.5, rp: 1.0, rel: 1.0, desc: 5.0, epi: 0.25}
@@ -31,3 +32,4 @@ grid:
     then: {model.epi_warmup_epochs: 0, model.weights.epi: 0.1}
 report:
   layout: schedule
+  compare_to: never           # what switching the term on (at each epoch) changes; --compare-to warmup-5 etc.

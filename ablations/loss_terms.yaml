@@ -1,5 +1,8 @@
-# The paper's loss ablation (Table 1, SPEC.md Part A): ten rows of loss terms on/off, as named grid cells.
-#   python -m hykey_lit.sweep run ablations/loss_terms.yaml --scale demo     # CPU size, about an hour
+# The paper's loss ablation (Table 1, SPEC.md Part A): ten rows of loss terms on/off, as named grid cells, each
+# run with `replicates` seeds; the report gives every row's mean with a 95% interval over seeds and test pairs,
+# and its paired difference against `compare_to` (docs/metrics.md).
+#   python -m hykey_lit.sweep run ablations/loss_terms.yaml --scale demo     # CPU size: 30 trials, hours
+#   python -m hykey_lit.sweep run ablations/loss_terms.yaml --scale demo --cells HyKey,HyKey-noPE,rel+desc,pk+rp+rel+desc
 #   python -m hykey_lit.sweep report ablations/loss_terms.yaml --scale demo
 # A term is "on" with its paper weight (pk 0.5, rp 1, rel 1, desc 5, epi 0.25) and off with weight 0.
 name: loss_terms
@@ -9,6 +12,7 @@ metric: val/score             # Optuna's objective: the best validation score of
 direction: maximize
 storage: sqlite:///runs/sweeps/loss_terms.db
 budget: {trials: 10}
+replicates: 3                 # seeds per cell: replicate k of a cell is <cell>.r<k>, seed + 1000 k
 heartbeat: {interval: 30, grace: 120}
 scales:
   demo:                       # 10 trials x ~6 min on 2 CPU cores
@@ -33,6 +37,7 @@ grid:
   - {name: HyKey, label: HyKey, set: {model.weights: {pk: 0.5, rp: 1.0, rel: 1.0, desc: 5.0, epi: 0.25}}}
 report:
   layout: terms
+  compare_to: HyKey
   metrics:
     - {label: Rep AUC, key: test/planar/rep_auc}
     - {label: MS AUC, key: test/planar/ms_auc}

@@ -15,6 +15,7 @@ import os
 import signal
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +48,8 @@ def _parser() -> argparse.ArgumentParser:
         if name == "report":
             p.add_argument("--out", type=Path, default=None, help="folder (default: <runs_dir>/<study>/report)")
             p.add_argument("--no-wandb", action="store_true", help="do not log the W&B summary run")
+            p.add_argument("--compare-to", default=None, metavar="CELL",
+                           help="paired differences against this cell (default: the file's report.compare_to)")
     return parser
 
 
@@ -143,6 +146,12 @@ def _main(argv: list[str] | None = None) -> int:
         cells = [c.strip() for c in args.cells.split(",") if c.strip()] if args.cells else None
         spec = spec.expanded(args.replicates, cells)
         sets = parse_sets(getattr(args, "set", []))
+        compare_to = getattr(args, "compare_to", None)
+        if compare_to is not None:
+            names = {c.group for c in spec.cells}
+            if compare_to not in names:
+                raise SweepSpecError(f"--compare-to {compare_to!r}: not a grid cell; the cells are {sorted(names)}")
+            spec = replace(spec, compare_to=compare_to)
     except (SweepSpecError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -136,7 +136,8 @@ def _significant_leads(rows: list[Row], metric: Any) -> tuple[Row | None, Row | 
 
 
 def _cells(rows: list[Row], spec: SweepSpec, bold: str, underline: str) -> tuple[list[str], list[list[str]]]:
-    with_diff = spec.compare_to is not None and any(r.differences for r in rows)
+    # Δ columns only where some pair of cells has per-pair results to difference (not a column of dashes)
+    with_diff = spec.compare_to is not None and any(d is not None for r in rows for d in r.differences.values())
     header = (["", *rows[0].columns] if rows else [""]) + [m.label for m in spec.report_metrics]
     if with_diff:
         header += [f"Δ{m.label} vs {spec.compare_to}" for m in spec.report_metrics]
