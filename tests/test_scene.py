@@ -44,7 +44,8 @@ def test_invivo_demosaiced_cubes_and_no_references(tmp_path: Path) -> None:
     scene_dir = tmp_path / "P9_acquisition_x"
     (scene_dir / "HSI").mkdir(parents=True)
     for i in range(2):
-        np.save(scene_dir / "HSI" / f"{i:08d}.npy", np.full((20, 30, 16), 400.0, np.float32))
+        np.save(scene_dir / "HSI" / f"{i:08d}.npy",
+                np.random.default_rng(i).uniform(100, 900, (20, 30, 16)).astype(np.float32))
     scene = open_scene(scene_dir)
     assert scene.cube(0).shape == (16, 20, 30) and scene.K is None
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .bands import MOSAIC, N_BANDS, RAW_INDEX, WAVELENGTHS_NM
 from .errors import SceneError
 
 COUNT_MAX = 1023  # 10-bit counts
@@ -45,6 +46,46 @@ def check_counts(path: Path, frame: np.ndarray, reference: bool = False) -> None
             raise SceneError(path, f"every pixel is saturated (>= {COUNT_MAX})")
         if saturated > SATURATED_WARNING:
             warn_once(path, f"suspicious: {100 * saturated:.1f}% of the pixels are saturated (>= {COUNT_MAX})")
+        check_bands_vary(path, frame)
+
+
+def check_bands_vary(path: Path, frame: np.ndarray) -> None:
+    """A band with one value over the whole frame is a missing or dead band (or a cube padded to 16 bands)."""
+    if frame.ndim == 3:  # H x W x 16, ascending wavelength
+        per_band = frame.reshape(-1, frame.shape[-1])
+        lo, hi = per_band.min(axis=0), per_band.max(axis=0)
+    else:  # raw mosaic: band b at cell offset RAW_INDEX[b]
+        h, w = frame.shape[0] // MOSAIC, frame.shape[1] // MOSAIC
+        cells = frame.reshape(h, MOSAIC, w, MOSAIC).transpose(1, 3, 0, 2).reshape(N_BANDS, -1)[RAW_INDEX]
+        lo, hi = cells.min(axis=1), cells.max(axis=1)
+    constant = np.flatnonzero(lo == hi)
+    if constant.size:
+        b = int(constant[0])
+        raise SceneError(path, f"band {b} ({WAVELENGTHS_NM[b]:.0f} nm) is constant ({float(lo[b]):g}) over the frame"
+                               f"{f', as are {constant.size - 1} more' if constant.size > 1 else ''}: a missing or "
+                               "dead band? (python -m hykey_lit.data.convert resamples other spectral samplings)")
+
+
+WAVELENGTH_FILE = "wavelengths_nm.txt"  # optional, beside HSI/: the frames' band wavelengths, in order
+
+
+def check_wavelength_file(path: Path) -> None:
+    """A scene's stated band order must be the camera's: 16 ascending wavelengths, each within 2 nm of its band."""
+    try:
+        values = np.array([float(v) for v in path.read_text().replace(",", " ").split()])
+    except ValueError as exc:
+        raise SceneError(path, f"expected 16 numbers (nm), one per band ({exc})") from exc
+    if values.size != N_BANDS:
+        raise SceneError(path, f"{values.size} wavelengths, the camera has {N_BANDS} bands")
+    if not (np.diff(values) > 0).all():
+        i = int(np.argmax(np.diff(values) <= 0))
+        raise SceneError(path, f"wavelengths not in ascending order ({values[i]:g} nm before {values[i + 1]:g} nm): "
+                               "frames must hold the bands from 459 to 597 nm (reorder the bands)")
+    far = np.abs(values - WAVELENGTHS_NM) > 2.0
+    if far.any():
+        b = int(np.argmax(far))
+        raise SceneError(path, f"band {b} is at {values[b]:g} nm, the camera's is {WAVELENGTHS_NM[b]:.1f} nm: "
+                               "resample with python -m hykey_lit.data.convert")
 
 
 def check_references(white_path: Path, white: np.ndarray, dark: np.ndarray) -> None:

@@ -18,7 +18,14 @@ import torch
 
 from .bands import MOSAIC, N_BANDS
 from .calibration import HSI_CALIBRATION, CameraCalibration, read_calibration
-from .checks import check_counts, check_intrinsics, check_poses_move, check_references
+from .checks import (
+    WAVELENGTH_FILE,
+    check_counts,
+    check_intrinsics,
+    check_poses_move,
+    check_references,
+    check_wavelength_file,
+)
 from .demosaic import demosaic
 from .errors import SceneError
 from .frame_log import read_exposures
@@ -284,6 +291,8 @@ def open_scene(
     if not files:
         raise SceneError(hsi, "no frames (HSI/########.npy)")
     frame_ids = [int(f.stem) for f in files]
+    if (path / WAVELENGTH_FILE).exists():
+        check_wavelength_file(path / WAVELENGTH_FILE)
 
     shape, dtype = _frame_header(files[0])
     _check_frame_shape(files[0], shape, kind)
