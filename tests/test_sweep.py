@@ -63,10 +63,11 @@ def sweep_process(*args: str) -> subprocess.Popen:
 # -- sweep files and configs --------------------------------------------------------------------------------
 def test_shipped_loss_ablation_is_the_papers_table_1() -> None:
     spec = load_spec(REPO / "ablations" / "loss_terms.yaml")
-    assert len(spec.cells) == 10 and spec.trials == 10
+    cells = [c for c in spec.cells if c.replicate == 0]
+    assert len(cells) == 10 and spec.replicates == 3 and spec.trials == 30 and spec.compare_to == "HyKey"
     # SPEC Part A Table 1, row by row: which of pk, rp, rel, desc, epi are on
     table = ["..xx.", "x.xx.", ".xxx.", "..xxx", "xx.x.", "xxxx.", "x.xxx", ".xxxx", "xxxx.", "xxxxx"]
-    for cell, row in zip(spec.cells, table):
+    for cell, row in zip(cells, table):
         config = trial_config(spec, "demo", cell.overrides)
         weights, warmup = config["model"]["weights"], config["model"].get("epi_warmup_epochs", 5)
         on = "".join("x" if weights[t] > 0 and (t != "epi" or warmup is not None) else "."
@@ -78,12 +79,27 @@ def test_shipped_loss_ablation_is_the_papers_table_1() -> None:
 
 def test_shipped_schedule_and_search_files_load() -> None:
     schedule = load_spec(REPO / "ablations" / "epi_warmup.yaml")
-    warmups = [c.overrides.get("model.epi_warmup_epochs", "x") for c in schedule.cells]
-    assert warmups == [0, 1, 2, 5, 10, None, None]
+    warmups = [c.overrides.get("model.epi_warmup_epochs", "x") for c in schedule.cells if c.replicate == 0]
+    assert warmups == [0, 1, 2, 5, 10, None, None] and schedule.replicates == 3
     assert schedule.cells[-1].then == {"model.epi_warmup_epochs": 0, "model.weights.epi": 0.1}
     search = load_spec(REPO / "sweeps" / "loss_weights.yaml")
     assert not search.is_grid and search.pruner["type"] == "median"
     assert {p.key for p in search.params} >= {"model.lr", "model.weights.epi"}
+
+
+def test_shipped_spectral_input_ablation_builds_every_cell(tiny_data: dict) -> None:
+    from hykey_lit.sweep.__main__ import config_problems
+
+    spec = load_spec(REPO / "ablations" / "spectral_input.yaml")
+    cells = [c for c in spec.cells if c.replicate == 0]
+    assert [c.name for c in cells] == ["hsi", "rgb", "mean", "bands8", "alike-rgb", "superpoint-rgb"]
+    assert spec.compare_to == "hsi" and spec.replicates == 3
+    inputs = [trial_config(spec, "demo", c.overrides)["model"]["input"] for c in cells]
+    assert inputs == ["hsi", "rgb", "mean", "bands=0,2,4,6,8,10,12,14", "rgb", "rgb"]
+    sets = {"data.robotic_root": str(tiny_data["robotic"]), "data.invivo_root": str(tiny_data["invivo"])}
+    assert config_problems(spec.expanded(1), "tiny", sets) == []
+    bad = spec.expanded(1, ["hsi"])
+    assert "model.input 'grey'" in config_problems(bad, "tiny", {**sets, "model.input": "grey"})[0]
 
 
 def test_bad_sweep_files_name_the_file_and_the_key(tmp_path: Path) -> None:
@@ -284,7 +300,7 @@ def test_report_has_the_layout_of_table_1(tmp_path: Path) -> None:
     study = _fake_study(spec, {"rel+desc": (64.42, 61.87, 0.2834), "pk+rp+rel+desc": (72.47, 69.25, 0.5150),
                                "HyKey": (75.83, 72.05, 0.6718)})
     rows = table_rows(spec, study)
-    assert [r.name for r in rows] == [c.name for c in spec.cells]  # the file's order, every cell
+    assert [r.name for r in rows] == [c.name for c in spec.cells if c.replicate == 0]  # the file's order, every cell
     md = markdown_table(spec, rows).splitlines()
     assert md[0] == "|  | pk | rp | rel | desc | epi | Rep AUC | MS AUC | mAA@10 |"
     assert md[2] == "| rel+desc |  |  | x | x |  | 64.42 | 61.87 | 28.34 |"
@@ -441,6 +457,10 @@ def test_report_with_replicates_shows_intervals_and_paired_differences(tmp_path:
     assert "Smallest difference these runs resolve" in md
     tex = latex_table(spec, rows)
     assert r"$\pm$" in tex and r"$\Delta$" in tex
+    # another reference row from the command line
+    assert sweep_main(["report", str(path), "--replicates", "2", "--compare-to", "B", "--no-wandb"]) == 0
+    assert "ΔRep AUC vs B" in (tmp_path / "runs" / "grid-tiny" / "report" / "table.md").read_text()
+    assert sweep_main(["report", str(path), "--compare-to", "Z", "--no-wandb"]) == 2
 
 
 def _pairs_file(folder: Path, mma: np.ndarray, errors: np.ndarray) -> None:

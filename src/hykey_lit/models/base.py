@@ -22,14 +22,23 @@ class DenseKeypointNet(nn.Module):
     mask_min: float
     mask_max: float
     pad_multiple = 1
+    def set_input_view(self, view: nn.Module) -> None:
+        """``model.input`` other than hsi: ``view`` maps the 16-band cube to the network's ``bands`` input
+        channels (a submodule, ``input_view``: its buffers are saved with the weights)."""
+        self.input_view = view
+
+    @property
+    def view(self) -> nn.Module | None:
+        return self._modules.get("input_view")
 
     def _check_input(self, x: Tensor) -> None:
         name = type(self).__name__
         if not isinstance(x, Tensor) or x.dim() != 4:
             shape = tuple(x.shape) if isinstance(x, Tensor) else type(x).__name__
             raise ValueError(f"{name} expects a (B, C, H, W) cube, got {shape}")
-        if x.shape[1] != self.bands:
-            raise ValueError(f"{name} was built for {self.bands} bands but the input has {x.shape[1]} "
+        expected = 16 if self.view is not None else self.bands
+        if x.shape[1] != expected:
+            raise ValueError(f"{name} was built for {expected} bands but the input has {x.shape[1]} "
                              f"(shape {tuple(x.shape)}); cubes are (B, bands, H, W)")
         if x.shape[0] < 1 or x.shape[2] < 1 or x.shape[3] < 1:
             raise ValueError(f"{name} got an empty input of shape {tuple(x.shape)}")
@@ -41,7 +50,9 @@ class DenseKeypointNet(nn.Module):
         """The input zero-padded at the bottom/right to a multiple of ``pad_multiple``, and the (B, 1, H, W)
         validity mask of the unpadded input (SPEC Part B 1.9, 3.1)."""
         h, w = x.shape[-2:]
-        valid = intensity_mask(x, self.mask_min, self.mask_max)
+        valid = intensity_mask(x, self.mask_min, self.mask_max)  # of the cube, whatever the network sees
+        if self.view is not None:
+            x = self.view(x)
         pad_h, pad_w = -h % self.pad_multiple, -w % self.pad_multiple
         return (F.pad(x, (0, pad_w, 0, pad_h)) if pad_h or pad_w else x), valid
 

@@ -21,6 +21,7 @@ from ..geometry import mutual_nearest_matches
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
 from ..metrics import PlanarMetrics, PoseMetrics, pair_pose_error, planar_pair_metrics
 from ..models import HyKeyNet
+from ..models.spectral_input import SpectralInput, input_channels
 
 
 class CheckpointError(ValueError):
@@ -101,6 +102,9 @@ class HyKeyLitModule(L.LightningModule):
         image_log_every_n_steps: log match figures to the logger every N training steps (0 = never).
         compile: compile the network with ``torch.compile`` (the plain layers that run on a GPU compile
             without graph breaks; the CPU kernels are left to eager mode by ``implementation="auto"``).
+        input: what the network sees of the cube (``models/spectral_input.py``): ``hsi`` (the 16 bands),
+            ``rgb`` (pseudo-RGB, 3 channels), ``mean`` (1 channel) or ``bands=0,2,...``; the network is built
+            with that many input bands, the validity mask stays the cube's.
 
     Precision policy (``trainer.precision: bf16-mixed``): the network runs under autocast; everything after
     it, keypoint selection and every loss term, runs in float32 with autocast off. bf16 keeps 8 bits of
@@ -126,9 +130,19 @@ class HyKeyLitModule(L.LightningModule):
         max_nonfinite_in_a_row: int = 5,
         image_log_every_n_steps: int = 0,
         compile: bool = False,
+        input: str = "hsi",
     ) -> None:
         super().__init__()
         self.network = network if network is not None else HyKeyNet()
+        try:
+            channels = input_channels(input)
+        except ValueError as err:
+            raise checks.ConfigError(str(err)) from err
+        if input != "hsi":
+            if getattr(self.network, "bands", channels) != channels:  # the same network, on C input channels
+                spec = network_spec(self.network)
+                self.network = build_network({**spec, "init_args": {**spec["init_args"], "bands": channels}})
+            self.network.set_input_view(SpectralInput(input))
         unknown = set(weights or {}) - set(LOSS_TERMS)
         if unknown:
             raise checks.ConfigError(f"model.weights: unknown loss terms {sorted(unknown)}; the terms are "
@@ -157,6 +171,14 @@ class HyKeyLitModule(L.LightningModule):
             self.load_network_weights(init_from)
         if compile:
             self.network.compile()  # in place: the state dict keeps its keys
+
+    def on_fit_start(self) -> None:
+        """An rgb input recovers counts with the data's band stats (saved with the weights)."""
+        view = getattr(self.network, "view", None)
+        datamodule = getattr(self.trainer, "datamodule", None)
+        if view is not None and datamodule is not None and hasattr(datamodule, "band_stats"):
+            stats = datamodule.band_stats()
+            view.set_band_stats(stats.lo, stats.hi)
 
     # -- setup -------------------------------------------------------------------------------------------
     @classmethod
