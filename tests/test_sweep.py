@@ -180,7 +180,7 @@ def test_grid_completes_with_one_offline_wandb_run_per_trial(tmp_path: Path, tin
         attrs = t.user_attrs
         assert Path(attrs["best_checkpoint"]).is_file() and attrs["wandb_run_id"]
         assert attrs["config"]["wandb"]["group"] == "grid-tiny" and attrs["config"]["wandb"]["job_type"] == "ablation"
-        assert attrs["config"]["model"]["weights"]["rp"] == (1.0 if t.params["cell"].startswith("RP") else 0.0)
+        assert attrs["config"]["model"]["weights"]["rp"] == (1.0 if cell_of(t).startswith("RP") else 0.0)
         assert t.value == pytest.approx(attrs["best_val_score"])
         record = next(Path(attrs["wandb_run_path"]).glob("run-*.wandb")).read_bytes()
         # the offline run records its group, job type and name (trial number in the name)
@@ -435,6 +435,19 @@ def test_replicates_train_other_seeds_on_the_same_test_pairs(tmp_path: Path, tin
         with open(Path(trial.user_attrs["run_dir"]) / "test_pairs.csv") as f:
             pairs[name] = [(r["kind"], r["scene"], r["frame0"]) for r in csv.DictReader(f)]
     assert pairs["noRP-noEPI"] == pairs["noRP-noEPI.r1"] and pairs["noRP-noEPI"]  # paired on the same test pairs
+
+
+def test_a_study_takes_more_replicates_and_cells_later(tmp_path: Path, tiny_data: dict) -> None:
+    """One replicate of one cell first, then the whole grid with two: the new cells run (the cell list of a
+    study grows; it is read from the queue, not suggested from a fixed list of choices)."""
+    path = write_sweep(tmp_path, tiny_data, grid=GRID_2X2[:2])
+    first = GRID_2X2[0]["name"]
+    assert sweep_main(["run", str(path), "--cells", first]) == 0
+    assert sweep_main(["run", str(path), "--replicates", "2"]) == 0
+    study = open_study(load_spec(path))
+    states = {cell_of(t): t.state.name for t in study.trials}
+    names = [c["name"] for c in GRID_2X2[:2]]
+    assert states == {n: "COMPLETE" for n in names + [f"{n}.r1" for n in names]}
 
 
 @pytest.mark.slow

@@ -64,7 +64,13 @@ class TrialRunner:
     def _stages(self, trial: optuna.Trial) -> tuple[str, list[tuple[str, dict[str, Any]]]]:
         spec = self.spec
         if spec.is_grid:
-            cell = spec.cell(trial.suggest_categorical("cell", [c.name for c in spec.cells]))
+            # The queued cell is read, not suggested: a categorical's choices must be the same in every run of
+            # a study, and --replicates / --cells change the list (Optuna refuses "dynamic value space"), so a
+            # study first run with one replicate could not take more.
+            queued = (_frozen(trial).system_attrs.get("fixed_params") or {}).get("cell")
+            if queued is None:
+                queued = trial.suggest_categorical("cell", [c.name for c in spec.cells])
+            cell = spec.cell(queued)
             self._seed_offset = 1000 * cell.replicate  # a replicate trains with another seed, on the same data
             if cell.then is None:
                 return cell.name, [(cell.name, dict(cell.overrides))]
