@@ -149,6 +149,20 @@ def test_converter_refuses_what_it_cannot_convert_naming_the_file(tmp_path: Path
     assert "red.png: no wavelength in the file name" in capsys.readouterr().err
 
 
+def test_one_bit_depth_per_scene(tmp_path: Path) -> None:
+    """A dim frame of a 12-bit video (max < 1024) is scaled as 12-bit like its bright first frame."""
+    video = tmp_path / "video"
+    video.mkdir()
+    bright = (_texture(8, 8, 16, seed=0) * 6000).astype(np.uint16)  # up to 3600: 12-bit
+    np.save(video / "a.npy", bright)
+    np.save(video / "b.npy", bright // 4)  # fits 10 bits on its own
+    out = tmp_path / "out"
+    assert _convert([str(video), "--out", str(out), "--wavelengths", ",".join(f"{v:.2f}" for v in WAVELENGTHS_NM)]) == 0
+    a, b = (np.load(out / "video" / "HSI" / f"{i:08d}.npy").astype(float) for i in (0, 1))
+    np.testing.assert_allclose(b, np.rint((bright // 4).astype(np.float64) * 1023 / 4095), atol=0)
+    assert abs(a.mean() / b.mean() - 4) < 0.05
+
+
 def _invivo_scene(tmp_path: Path, frame: np.ndarray) -> Path:
     scene = tmp_path / "P9_acquisition_x"
     (scene / "HSI").mkdir(parents=True)

@@ -100,7 +100,10 @@ def plan_scenes(args: argparse.Namespace) -> list[Plan]:
             matrix = band_matrix(cube.wavelengths, values, args.illuminant)
         except ResampleError as exc:
             raise SceneError(cube.path, str(exc)) from exc
-        plans.append(Plan(name, frames, cube, values, args.bit_depth if values == "counts" else None, matrix))
+        # one bit depth per scene (inferred from its first frame unless given): later frames are checked against
+        # it, so a dim frame of a 12-bit video is not scaled as if it were 10-bit
+        depth = _bit_depth(cube, args.bit_depth) if values == "counts" else None
+        plans.append(Plan(name, frames, cube, values, depth, matrix))
     return plans
 
 
