@@ -7,7 +7,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from hykey_lit.geometry import warp_points
+from hykey_lit.geometry import mutual_nearest_blocks, warp_points
 from hykey_lit.metrics import (
     THRESHOLDS,
     PlanarMetrics,
@@ -55,6 +55,29 @@ def test_mutual_nearest_matches() -> None:
     d0 = F.normalize(torch.tensor([[1.0, 0], [0, 1], [1, 1]]), dim=1)
     d1 = F.normalize(torch.tensor([[0.0, 1], [1, 0.1]]), dim=1)
     assert sorted(mutual_nearest_matches(d0, d1).tolist()) == [[0, 1], [1, 0]]
+
+
+def _numpy_mutual_nearest(matrix: np.ndarray, largest: bool) -> np.ndarray:
+    """The rule written plainly: row i's first best column j, column j's first best row; -1 where not mutual."""
+    arg = np.argmax if largest else np.argmin
+    best01, best10 = arg(matrix, axis=1), arg(matrix, axis=0)
+    return np.where(best10[best01] == np.arange(len(matrix)), best01, -1)
+
+
+@pytest.mark.parametrize("largest", [False, True])
+@pytest.mark.parametrize(("n", "m"), [(1, 1), (7, 1), (600, 1024), (1100, 300), (300, 5000)])
+def test_mutual_nearest_blocks_follow_the_first_best_rule_across_blocks(n: int, m: int, largest: bool) -> None:
+    # small integers: many exact ties inside a row, inside a column and between rows of different blocks
+    # (at m = 1024 a CPU block holds 256 rows)
+    rng = np.random.default_rng(n + m)
+    matrix = rng.integers(0, 6, (n, m)).astype(np.float32)
+    matrix[rng.random((n, m)) < 0.01] = np.inf if not largest else -np.inf  # masked entries, as the losses have
+    tensor = torch.from_numpy(matrix)
+    index, value = mutual_nearest_blocks(lambda r0, r1: tensor[r0:r1], n, m, largest=largest)
+    expected = _numpy_mutual_nearest(matrix, largest)
+    assert (index.numpy() == expected).all()
+    assert np.array_equal(value.numpy(), (matrix.max if largest else matrix.min)(axis=1))
+    assert (expected >= 0).sum() > 0
 
 
 def test_auc_definitions() -> None:

@@ -47,22 +47,27 @@ def mutual_nearest_blocks(block: Callable[[int, int], Tensor], n: int, m: int, l
     if n == 0 or m == 0:
         return torch.full((n,), -1, dtype=torch.long, device=device), torch.zeros(n, device=device)
     rows = max(1, 2**18 // m) if device.type == "cpu" else n
-    reduce = torch.max if largest else torch.min
+    arg, extreme = (torch.argmax, torch.amax) if largest else (torch.argmin, torch.amin)
+    # row numbers as floats, exact below 2**24, with n for "none": the float reduction of a masked copy finds a
+    # column's first best row 3x faster on a CPU than argmin/argmax along dim 0 (a strided index reduction)
+    row_number = torch.arange(rows, device=device, dtype=torch.float32)[:, None]
+    none = torch.tensor(float(n), device=device)
     row_value, row_index, col_value, col_index = [], [], None, None
     for r0 in range(0, n, rows):
         values = block(r0, min(r0 + rows, n))
-        best, index = reduce(values, dim=1)
-        row_value.append(best)
+        index = arg(values, dim=1)  # the first best column of each row
         row_index.append(index)
-        cbest, cindex = reduce(values, dim=0)
+        row_value.append(values.gather(1, index[:, None])[:, 0])
+        cbest = extreme(values, dim=0)
+        cindex = torch.where(values == cbest, row_number[:len(values)] + r0, none).amin(dim=0)
         if col_value is None:
             col_value, col_index = cbest, cindex
         else:  # a later block wins only when strictly better: ties stay with the lower row
             better = cbest > col_value if largest else cbest < col_value
             col_value = torch.where(better, cbest, col_value)
-            col_index = torch.where(better, cindex + r0, col_index)
+            col_index = torch.where(better, cindex, col_index)
     best01, value = torch.cat(row_index), torch.cat(row_value)
-    mutual = col_index[best01] == torch.arange(n, device=best01.device)
+    mutual = col_index[best01] == torch.arange(n, device=best01.device, dtype=torch.float32)
     return torch.where(mutual, best01, torch.full_like(best01, -1)), value
 
 

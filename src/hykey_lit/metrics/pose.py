@@ -24,10 +24,14 @@ def estimate_relative_pose(m0: np.ndarray, m2: np.ndarray, k0: np.ndarray, k2: n
     """(R, unit t) with X2 = R X0 + s t from (N, 2) pixel matches, or None when estimation fails."""
     if len(m0) < 5:
         return None
+    # float32 as the reference hands them to OpenCV (its keypoints and K are float32): MAGSAC's scores round
+    # differently on float64 points and end at another model on some pairs
+    m0, m2 = np.asarray(m0, np.float32), np.asarray(m2, np.float32)
+    k0, k2 = np.asarray(k0, np.float32), np.asarray(k2, np.float32)
     n0 = (m0 - k0[[0, 1], [2, 2]]) / k0[[0, 1], [0, 1]]
     n2 = (m2 - k2[[0, 1], [2, 2]]) / k2[[0, 1], [0, 1]]
     # the SuperGlue convention the reference inherited: 1 px over the mean of the focal lengths
-    thresh = threshold_px / np.mean([k0[0, 0], k2[1, 1], k0[0, 0], k2[1, 1]])
+    thresh = float(threshold_px / np.mean([k0[0, 0], k2[1, 1], k0[0, 0], k2[1, 1]]))
     try:
         e, mask = cv2.findEssentialMat(n0, n2, np.eye(3), method=cv2.USAC_MAGSAC, prob=confidence,
                                        threshold=thresh)

@@ -375,9 +375,9 @@ class HyKeyLitModule(L.LightningModule):
         for j, row in enumerate(batch["index2"].tolist()):
             f0, f2 = found[row], found[2 * b + j]
             m = mutual_nearest_matches(f0["descriptors"], f2["descriptors"]).cpu().numpy()
-            k0, k2 = f0["keypoints"].cpu().double().numpy(), f2["keypoints"].cpu().double().numpy()
-            errors.append(pair_pose_error(k0[m[:, 0]], k2[m[:, 1]], batch["K0"][j].double().cpu().numpy(),
-                                          batch["K2"][j].double().cpu().numpy(),
+            k0, k2 = f0["keypoints"].cpu().numpy(), f2["keypoints"].cpu().numpy()  # float32, as RANSAC gets them
+            errors.append(pair_pose_error(k0[m[:, 0]], k2[m[:, 1]], batch["K0"][j].cpu().numpy(),
+                                          batch["K2"][j].cpu().numpy(),
                                           batch["R_02"][j].double().cpu().numpy(),
                                           batch["t_02"][j].double().cpu().numpy()))
             if rows is not None:
