@@ -290,3 +290,29 @@ def test_device_metrics_equal_the_former_float64_ones_on_real_detections(tiny_da
             assert np.allclose(new[key], old[key], rtol=0, atol=1e-12), key
         compared += int(new["matches"][0] > 0)
     assert compared >= 8
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_repeatability_equals_the_former_float64_code_with_ties(seed: int) -> None:
+    """Repeatability by blocks of float32 rows gives the former float64 code's numbers on dense points with
+    duplicates and a grid (exact ties), under the identity and a real H, with points seen once (far partners)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from reference_metrics import planar_pair_metrics_float64
+
+    g = torch.Generator().manual_seed(seed)
+    size = (272, 512)
+    kp0 = torch.cat([torch.rand(300, 2, generator=g) * torch.tensor([511.0, 271.0]), grid_points(12) * 2.5])
+    kp0 = torch.cat([kp0, kp0[:50]])  # duplicates: equal distances to every point
+    hom = _homography() if seed % 2 else torch.eye(3)
+    kp1 = warp_points(kp0[None].double(), hom[None].double())[0].float()
+    kp1 = kp1 + 3.0 * torch.randn(kp1.shape, generator=g) * (torch.rand(len(kp1), 1, generator=g) < 0.7)
+    fresh = torch.rand(len(kp1), generator=g) < 0.4  # seen once: their nearest points lie 5-30 px away
+    kp1[fresh] = torch.rand(int(fresh.sum()), 2, generator=g) * torch.tensor([511.0, 271.0])
+    desc = F.normalize(torch.randn(len(kp0), 8, generator=g), dim=1)
+    new = planar_pair_metrics(kp0, desc, kp1, desc, hom, size)
+    old = planar_pair_metrics_float64(kp0, desc, kp1, desc, hom, size, THRESHOLDS)
+    assert np.allclose(new["rep"], old["rep"], rtol=0, atol=1e-12)
+    assert 0.05 < new["rep"][0] < new["rep"][-1] <= 1

@@ -76,8 +76,15 @@ def mutual_nearest_matches(desc0: Tensor, desc1: Tensor) -> Tensor:
 
     Runs on the descriptors' device in float32 (no thresholds, as in the paper's evaluation)."""
     a, b = desc0.float(), desc1.float()
-    index, _ = mutual_nearest_blocks(lambda r0, r1: a[r0:r1] @ b.T, a.shape[0], b.shape[0], largest=True,
-                                     device=a.device)
+    bt = b.T.contiguous()
+    buffer: list[Tensor] = []
+
+    def similarity(r0: int, r1: int) -> Tensor:  # every block into one buffer: one allocation per pair
+        if not buffer:
+            buffer.append(torch.empty(r1 - r0, bt.shape[1], device=a.device))
+        return torch.mm(a[r0:r1], bt, out=buffer[0][:r1 - r0])
+
+    index, _ = mutual_nearest_blocks(similarity, a.shape[0], b.shape[0], largest=True, device=a.device)
     rows = torch.nonzero(index >= 0)[:, 0]
     return torch.stack([rows, index[rows]], dim=1)
 

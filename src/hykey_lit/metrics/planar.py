@@ -7,7 +7,10 @@ CPU, for OpenCV's RANSAC."""
 
 from __future__ import annotations
 
+import functools
+import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -67,7 +70,7 @@ def planar_pair_metrics(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, 
         a, a_warped, b, b_warped = kp0[cov0], w01[cov0], kp1[cov1], w10[cov1]
 
         def distance(r0: int, r1: int) -> Tensor:  # d_ij = (|k0_i - H^-1 k1_j| + |H k0_i - k1_j|) / 2
-            return 0.5 * (_pixel_distance(a[r0:r1], b_warped) + _pixel_distance(a_warped[r0:r1], b))
+            return _pixel_distance(a[r0:r1], b_warped).add_(_pixel_distance(a_warped[r0:r1], b)).mul_(0.5)
 
         index, value = mutual_nearest_blocks(distance, n0, n1, device=device)
         dist = value[index >= 0]
@@ -88,30 +91,43 @@ def planar_pair_metrics(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, 
     src, dst = m0[inb].cpu().numpy(), m1[inb].cpu().numpy()
     if len(src) >= 4:
         true = _apply(h01.cpu().numpy(), image_corners(h, w))
-        corner_errors = _corner_errors(src, dst, true, h, w)
+        corner_errors = _corner_errors(src, dst, true, h, w, {int(t) for t in thresholds} | {CORNER_RANSAC_PX})
         for k, t in enumerate(thresholds):
-            cerr = corner_errors(int(t))
+            cerr = corner_errors[int(t)]
             if cerr is None or cerr.mean() > max(5 * t, 50):
                 continue
             out["mha"][k] = (cerr <= t).mean()
-        cerr = corner_errors(CORNER_RANSAC_PX)
+        cerr = corner_errors[CORNER_RANSAC_PX]
         if cerr is not None:
             out["corner_error"] = np.array([cerr.mean()])
     return out
 
 
-def _corner_errors(src: np.ndarray, dst: np.ndarray, true: np.ndarray, h: int, w: int):
-    """Corner errors of the RANSAC homography at a whole-pixel threshold, one estimate per threshold."""
-    cache: dict[int, np.ndarray | None] = {}
+def _corner_errors(src: np.ndarray, dst: np.ndarray, true: np.ndarray, h: int, w: int,
+                   thresholds_px: set[int]) -> dict[int, np.ndarray | None]:
+    """Corner errors of the RANSAC homography at each whole-pixel threshold (None where estimation failed).
+
+    The estimates are independent and OpenCV releases the GIL, so they run on a pool of the CPU's threads:
+    the five of MHA were ~40% of a pair's metric time on 2 cores when called one after the other."""
 
     def at(threshold_px: int) -> np.ndarray | None:
-        if threshold_px not in cache:
-            est, _ = cv2.findHomography(src, dst, cv2.RANSAC, float(threshold_px), maxIters=1500, confidence=0.995)
-            ok = est is not None and np.isfinite(est).all()
-            cache[threshold_px] = np.linalg.norm(_apply(est, image_corners(h, w)) - true, axis=1) if ok else None
-        return cache[threshold_px]
+        est, _ = cv2.findHomography(src, dst, cv2.RANSAC, float(threshold_px), maxIters=1500, confidence=0.995)
+        if est is None or not np.isfinite(est).all():
+            return None
+        return np.linalg.norm(_apply(est, image_corners(h, w)) - true, axis=1)
 
-    return at
+    order = sorted(thresholds_px)
+    return dict(zip(order, _ransac_pool().map(at, order)))
+
+
+@functools.cache
+def _ransac_pool() -> ThreadPoolExecutor:
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return ThreadPoolExecutor(max_workers=max(1, min(cpus, 8)), thread_name_prefix="hykey-ransac")
+
+
+# a forked child (a DataLoader worker) has none of the parent's threads: it makes a pool of its own
+os.register_at_fork(after_in_child=_ransac_pool.cache_clear)
 
 
 def _apply(h: np.ndarray, points: np.ndarray) -> np.ndarray:
