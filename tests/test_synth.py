@@ -139,6 +139,24 @@ def test_same_seed_gives_identical_files(tiny_data: dict, tmp_path: Path) -> Non
         assert _digest(Path(tiny_data[source])) == _digest(again[source])
 
 
+def test_a_dataset_written_by_the_command_is_the_cache_fit_uses(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    """`python -m hykey_lit.synth --out` into fit's cache folder: fit's DataModule reuses it, no regeneration."""
+    from hykey_lit.synth.__main__ import main
+    from hykey_lit.synth.generate import GENERATOR_VERSION
+
+    folder = tmp_path / f"synth-tiny-seed0-v{GENERATOR_VERSION}"
+    main(["--out", str(folder), "--preset", "tiny"])
+    assert (folder / "complete").exists()
+
+    def regenerate(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise AssertionError("the dataset was generated again")
+
+    monkeypatch.setattr("hykey_lit.synth.generate", regenerate)
+    dm = HyKeyDataModule(synthetic="tiny", cache_dir=str(tmp_path))
+    dm.prepare_data()
+    assert dm.roots["robotic"] == folder / "robotic" and dm.scenes("robotic", "train")
+
+
 def test_tiny_data_reads_with_open_scene_and_the_datamodule(tiny_data: dict) -> None:
     for source in ("robotic", "invivo"):
         for path in discover_scenes(tiny_data[source]):

@@ -107,8 +107,7 @@ class HyKeyDataModule(L.LightningDataModule):
         from ..synth import generate
 
         print(f"generating the {self.hparams.synthetic!r} synthetic dataset into {self._synthetic_dir} (once)")
-        generate(self._synthetic_dir, self.hparams.synthetic, self.hparams.synthetic_seed)
-        (self._synthetic_dir / "complete").write_text("ok\n")
+        generate(self._synthetic_dir, self.hparams.synthetic, self.hparams.synthetic_seed)  # marks it complete
 
     def band_stats(self) -> BandStats:
         """The per-band normalisation of every scene (``band_stats``, default the real camera's raw counts)."""

@@ -213,4 +213,6 @@ def generate(out: str | Path, preset: str = "demo", seed: int = 0, progress: boo
                 "size": [p.height, p.width], "scenes": [asdict(s) for s in specs]}
         (root / "synth.json").write_text(json.dumps(meta, indent=1))
     bar.close()
+    # the mark that the whole dataset was written: fit's cached dataset is this folder once it exists
+    (out / "complete").write_text("ok\n")
     return roots
