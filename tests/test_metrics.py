@@ -316,3 +316,37 @@ def test_repeatability_equals_the_former_float64_code_with_ties(seed: int) -> No
     old = planar_pair_metrics_float64(kp0, desc, kp1, desc, hom, size, THRESHOLDS)
     assert np.allclose(new["rep"], old["rep"], rtol=0, atol=1e-12)
     assert 0.05 < new["rep"][0] < new["rep"][-1] <= 1
+
+
+def test_magsac_gets_float32_points_as_in_the_reference() -> None:
+    """estimate_relative_pose hands OpenCV float32 normalised points (the reference's keypoints and K are
+    float32): given float64 inputs it returns what OpenCV returns for the float32 points, pair by pair."""
+    import cv2
+
+    from hykey_lit.metrics import estimate_relative_pose
+
+    k = np.array([[400.0, 0, 128.3], [0, 401.0, 96.7], [0, 0, 1]])
+    a = np.radians(6)
+    r = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    t = np.array([-0.4, 0.05, 0.02])
+    errors = []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        world = rng.uniform([-0.6, -0.4, 2], [0.6, 0.4, 3], (300, 3))
+        x0, x2 = world @ k.T, (world @ r.T + t) @ k.T
+        m0 = x0[:, :2] / x0[:, 2:]
+        m2 = x2[:, :2] / x2[:, 2:] + rng.normal(0, 0.5, (300, 2))
+        m2[:60] = rng.uniform(0, 256, (60, 2))  # outliers
+        ours = estimate_relative_pose(m0, m2, k, k)
+        k32 = k.astype(np.float32)
+        n0 = (m0.astype(np.float32) - k32[:2, 2]) / k32[[0, 1], [0, 1]]
+        n2 = (m2.astype(np.float32) - k32[:2, 2]) / k32[[0, 1], [0, 1]]
+        thresh = float(1.0 / np.mean([k32[0, 0], k32[1, 1], k32[0, 0], k32[1, 1]]))
+        e, mask = cv2.findEssentialMat(n0, n2, np.eye(3), method=cv2.USAC_MAGSAC, prob=0.99999, threshold=thresh)
+        best = max((cv2.recoverPose(c, n0, n2, np.eye(3), 1e9, mask=mask.copy()) for c in np.split(e, len(e) // 3)),
+                   key=lambda res: res[0])
+        assert ours is not None
+        np.testing.assert_array_equal(ours[0], best[1])
+        np.testing.assert_array_equal(ours[1], best[2][:, 0])
+        errors.append(pair_pose_error(m0, m2, k, k, r, t))
+    assert np.median(errors) < 5.0, errors
