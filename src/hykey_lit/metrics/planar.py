@@ -108,7 +108,8 @@ def _corner_errors(src: np.ndarray, dst: np.ndarray, true: np.ndarray, h: int, w
     """Corner errors of the RANSAC homography at each whole-pixel threshold (None where estimation failed).
 
     The estimates are independent and OpenCV releases the GIL, so they run on a pool of the CPU's threads:
-    the five of MHA were ~40% of a pair's metric time on 2 cores when called one after the other."""
+    one after the other, the five of MHA took ~20% (0.5 px localisation noise) to ~50% (1 px) of a pair's metric
+    time on 2 cores."""
 
     def at(threshold_px: int) -> np.ndarray | None:
         est, _ = cv2.findHomography(src, dst, cv2.RANSAC, float(threshold_px), maxIters=1500, confidence=0.995)
@@ -126,8 +127,8 @@ def _ransac_pool() -> ThreadPoolExecutor:
     return ThreadPoolExecutor(max_workers=max(1, min(cpus, 8)), thread_name_prefix="hykey-ransac")
 
 
-# a forked child (a DataLoader worker) has none of the parent's threads: it makes a pool of its own
-os.register_at_fork(after_in_child=_ransac_pool.cache_clear)
+if hasattr(os, "register_at_fork"):  # a forked child (a DataLoader worker) has none of the parent's threads
+    os.register_at_fork(after_in_child=_ransac_pool.cache_clear)
 
 
 def _apply(h: np.ndarray, points: np.ndarray) -> np.ndarray:
