@@ -22,8 +22,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _measure import measure, print_table
 from hykey_lit.data import sample_homography
 from hykey_lit.data.randomness import rng_for
-from hykey_lit.geometry import mutual_nearest_matches, warp_points
+from hykey_lit.geometry import in_image, mutual_nearest_matches, warp_points
 from hykey_lit.metrics import THRESHOLDS, pair_pose_error, planar_pair_metrics
+from hykey_lit.metrics.planar import _corner_errors
 from reference_metrics import planar_pair_metrics_float64
 
 
@@ -98,10 +99,18 @@ def main() -> None:
     match = measure(each(lambda kp0, d0, kp1, d1, hom: mutual_nearest_matches(d0, d1), planar), device,
                     args.repeats).seconds / args.pairs
     pose = measure(each(pose_error, poses), device, args.repeats).seconds / args.pairs
+    ransac_inputs = []
+    for kp0, d0, kp1, d1, hom in planar:  # the in-image matches, as planar_pair_metrics hands them to OpenCV
+        m = mutual_nearest_matches(d0, d1).cpu()
+        m0, m1 = kp0.cpu()[m[:, 0]], kp1.cpu()[m[:, 1]]
+        inb = in_image(warp_points(m0[None].double(), hom[None])[0], h, w)
+        ransac_inputs.append((m0[inb].numpy(), m1[inb].numpy(), np.zeros((4, 2)), h, w, {int(t) for t in THRESHOLDS}))
+    ransac = measure(lambda: [_corner_errors(*r) for r in ransac_inputs], device, args.repeats).seconds / args.pairs
     rows.append(["planar pair, before (CPU float64)", f"{1000 * before:.2f}", "1.00x"])
     rows.append([f"planar pair, now ({device.type} float32 + CPU RANSAC)", f"{1000 * after:.2f}",
                  f"{before / after:.2f}x"])
     rows.append([f"descriptor matching of a pair ({device.type})", f"{1000 * match:.3f}", ""])
+    rows.append(["the five RANSAC homographies of MHA (CPU threads)", f"{1000 * ransac:.2f}", ""])
     rows.append(["pose pair (matching + MAGSAC + recoverPose)", f"{1000 * pose:.2f}", ""])
     print(f"device {device}, {n} keypoints, {h}x{w}, noise {args.noise} px, {args.pairs} pairs, "
           f"median of {args.repeats}, torch threads {torch.get_num_threads()}")
