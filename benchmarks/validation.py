@@ -25,7 +25,7 @@ from hykey_lit.data.randomness import rng_for
 from hykey_lit.geometry import in_image, mutual_nearest_matches, warp_points
 from hykey_lit.metrics import THRESHOLDS, pair_pose_error, planar_pair_metrics
 from hykey_lit.metrics.planar import _corner_errors
-from reference_metrics import planar_pair_metrics_float64
+from reference_metrics import _descriptor_matches, planar_pair_metrics_float64
 
 
 def planar_pair(seed: int, h: int, w: int, n: int, device: torch.device, noise_px: float = 0.5) -> tuple:
@@ -98,6 +98,8 @@ def main() -> None:
     after = measure(each(lambda *p: planar_pair_metrics(*p, size), planar), device, args.repeats).seconds / args.pairs
     match = measure(each(lambda kp0, d0, kp1, d1, hom: mutual_nearest_matches(d0, d1), planar), device,
                     args.repeats).seconds / args.pairs
+    match_before = measure(each(lambda kp0, d0, kp1, d1, hom: _descriptor_matches(d0.cpu(), d1.cpu()), planar),
+                           device, args.repeats).seconds / args.pairs
     pose = measure(each(pose_error, poses), device, args.repeats).seconds / args.pairs
     ransac_inputs = []
     for kp0, d0, kp1, d1, hom in planar:  # the in-image matches, as planar_pair_metrics hands them to OpenCV
@@ -109,7 +111,9 @@ def main() -> None:
     rows.append(["planar pair, before (CPU float64)", f"{1000 * before:.2f}", "1.00x"])
     rows.append([f"planar pair, now ({device.type} float32 + CPU RANSAC)", f"{1000 * after:.2f}",
                  f"{before / after:.2f}x"])
-    rows.append([f"descriptor matching of a pair ({device.type})", f"{1000 * match:.3f}", ""])
+    rows.append(["descriptor matching of a pair, before (arg-max both ways)", f"{1000 * match_before:.3f}", "1.00x"])
+    rows.append([f"descriptor matching of a pair, now ({device.type})", f"{1000 * match:.3f}",
+                 f"{match_before / match:.2f}x"])
     rows.append(["the five RANSAC homographies of MHA (CPU threads)", f"{1000 * ransac:.2f}", ""])
     rows.append(["pose pair (matching + MAGSAC + recoverPose)", f"{1000 * pose:.2f}", ""])
     print(f"device {device}, {n} keypoints, {h}x{w}, noise {args.noise} px, {args.pairs} pairs, "
