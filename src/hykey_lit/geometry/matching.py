@@ -49,7 +49,8 @@ def mutual_nearest_blocks(block: Callable[[int, int], Tensor], n: int, m: int, l
     rows = max(1, 2**18 // m) if device.type == "cpu" else n
     arg, extreme = (torch.argmax, torch.amax) if largest else (torch.argmin, torch.amin)
     # row numbers as floats, exact below 2**24, with n for "none": the float reduction of a masked copy finds a
-    # column's first best row 3x faster on a CPU than argmin/argmax along dim 0 (a strided index reduction)
+    # column's first best row 2-3x faster on a 2-core CPU than argmin/argmax along dim 0 (a strided index
+    # reduction), measured op by op
     row_number = torch.arange(rows, device=device, dtype=torch.float32)[:, None]
     none = torch.tensor(float(n), device=device)
     row_value, row_index, col_value, col_index = [], [], None, None
