@@ -25,6 +25,7 @@ from hykey_lit.data.randomness import rng_for
 from hykey_lit.geometry import in_image, mutual_nearest_matches, warp_points
 from hykey_lit.metrics import THRESHOLDS, pair_pose_error, planar_pair_metrics
 from hykey_lit.metrics.planar import _corner_errors
+from hykey_lit.metrics.threads import map_on_cpu_threads
 from reference_metrics import _descriptor_matches, planar_pair_metrics_float64
 
 
@@ -101,6 +102,8 @@ def main() -> None:
     match_before = measure(each(lambda kp0, d0, kp1, d1, hom: _descriptor_matches(d0.cpu(), d1.cpu()), planar),
                            device, args.repeats).seconds / args.pairs
     pose = measure(each(pose_error, poses), device, args.repeats).seconds / args.pairs
+    pose_threads = measure(lambda: map_on_cpu_threads(lambda p: pose_error(*p), poses), device,
+                           args.repeats).seconds / args.pairs
     ransac_inputs = []
     for kp0, d0, kp1, d1, hom in planar:  # the in-image matches, as planar_pair_metrics hands them to OpenCV
         m = mutual_nearest_matches(d0, d1).cpu()
@@ -115,12 +118,15 @@ def main() -> None:
     rows.append([f"descriptor matching of a pair, now ({device.type})", f"{1000 * match:.3f}",
                  f"{match_before / match:.2f}x"])
     rows.append(["the five RANSAC homographies of MHA (CPU threads)", f"{1000 * ransac:.2f}", ""])
-    rows.append(["pose pair (matching + MAGSAC + recoverPose)", f"{1000 * pose:.2f}", ""])
+    rows.append(["pose pair (matching + MAGSAC + recoverPose), one after the other", f"{1000 * pose:.2f}", "1.00x"])
+    rows.append(["pose pair, the pairs on CPU threads (as validation does)", f"{1000 * pose_threads:.2f}",
+                 f"{pose / pose_threads:.2f}x"])
     print(f"device {device}, {n} keypoints, {h}x{w}, noise {args.noise} px, {args.pairs} pairs, "
           f"median of {args.repeats}, torch threads {torch.get_num_threads()}")
     print_table(["per pair", "ms", "speed-up"], rows)
     print(f"\nprojected metric time of one validation of {args.frames} frames (a planar and a real pair each): "
-          f"before {args.frames * (before + pose) / 60:.1f} min, now {args.frames * (after + pose) / 60:.1f} min")
+          f"before {args.frames * (before + pose) / 60:.1f} min, "
+          f"now {args.frames * (after + pose_threads) / 60:.1f} min")
 
 
 if __name__ == "__main__":

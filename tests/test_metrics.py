@@ -350,3 +350,28 @@ def test_magsac_gets_float32_points_as_in_the_reference() -> None:
         np.testing.assert_array_equal(ours[1], best[2][:, 0])
         errors.append(pair_pose_error(m0, m2, k, k, r, t))
     assert np.median(errors) < 5.0, errors
+
+
+def test_pose_errors_on_cpu_threads_equal_the_sequential_ones() -> None:
+    """Validation and evaluate hand the pose pairs to a pool of threads: USAC-MAGSAC seeds its generator per call,
+    so any thread, in any order, gives the sequential results (the design relies on it)."""
+    from hykey_lit.metrics.threads import cpu_pool, map_on_cpu_threads
+
+    k = np.array([[300.0, 0, 128.0], [0, 300.0, 96.0], [0, 0, 1]])
+    jobs = []
+    for seed in range(12):
+        rng = np.random.default_rng(100 + seed)
+        a = np.radians(rng.uniform(2, 10))
+        r = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+        t = np.array([-0.3, rng.uniform(-0.1, 0.1), 0.02])
+        world = rng.uniform([-0.6, -0.4, 2], [0.6, 0.4, 3], (200, 3))
+        x0, x2 = world @ k.T, (world @ r.T + t) @ k.T
+        m0 = (x0[:, :2] / x0[:, 2:]).astype(np.float32)
+        m2 = (x2[:, :2] / x2[:, 2:] + rng.normal(0, 1.0, (200, 2))).astype(np.float32)
+        m2[:50] = rng.uniform(0, 256, (50, 2))
+        jobs.append((m0, m2, k, k, r, t))
+    sequential = [pair_pose_error(*job) for job in jobs]
+    assert map_on_cpu_threads(lambda job: pair_pose_error(*job), jobs) == sequential
+    reversed_order = [f.result() for f in [cpu_pool().submit(pair_pose_error, *job) for job in reversed(jobs)]]
+    assert reversed_order[::-1] == sequential
+    assert len(set(sequential)) == len(sequential)  # twelve different pairs, not one answer

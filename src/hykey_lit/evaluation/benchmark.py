@@ -7,6 +7,7 @@ import csv
 import hashlib
 import json
 import os
+from concurrent.futures import Future
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from ..data.samplers import evenly_spaced
 from ..geometry import fundamental_from_pose, sampson_distance, warp_points
 from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics, pair_pose_error, planar_pair_metrics
 from ..metrics.pose import FAILURE_DEG
+from ..metrics.threads import cpu_pool
 from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 from .correspondence import exact_match_precision_recall
 
@@ -142,6 +144,7 @@ def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = Fal
     planar = {"overall": PlanarMetrics(THRESHOLDS)}
     pose = {"overall": PoseMetrics()}
     planar_rows, pose_rows = [], []
+    pending: list[tuple[str, dict[str, Any], Future[float]]] = []
     scene_cache: dict[str, Any] = {}
     roots = dataset_roots(config.data)
     for rec in records:
@@ -161,19 +164,24 @@ def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = Fal
         if "frame2" in rec:
             p2 = rec["pred"][2]
             m = detector.match(p0["descriptors"], p2["descriptors"])
-            error = pair_pose_error(p0["keypoints"][m[:, 0]], p2["keypoints"][m[:, 1]], rec["K0"], rec["K2"],
-                                    rec["R_02"], rec["t_02"])
-            pose.setdefault(scene, PoseMetrics())
-            for key in ("overall", scene):
-                pose[key].update([error])
+            # USAC-MAGSAC on a CPU thread while the next records are scored
+            future = cpu_pool().submit(pair_pose_error, p0["keypoints"][m[:, 0]], p2["keypoints"][m[:, 1]],
+                                       rec["K0"], rec["K2"], rec["R_02"], rec["t_02"])
             row = {"scene": scene, "frame0": rec["frame0"], "frame2": rec["frame2"], "matches": len(m),
-                   "error_deg": error, "failed": error >= FAILURE_DEG}
+                   "error_deg": None, "failed": None}  # filled in below, in this column order
             if scene not in scene_cache:
                 scene_cache[scene] = open_scene(Path(roots[rec["source"]]) / scene, check_values=False)
             sc = scene_cache[scene]
             if sc.has_depth:
                 row.update(exact_match_precision_recall(sc, rec, m))
-            pose_rows.append(row)
+            pending.append((scene, row, future))
+    for scene, row, future in pending:
+        error = future.result()
+        pose.setdefault(scene, PoseMetrics())
+        for key in ("overall", scene):
+            pose[key].update([error])
+        row.update(error_deg=error, failed=error >= FAILURE_DEG)
+        pose_rows.append(row)
     results: dict[str, Any] = {"detector": detector.name, "config": asdict(config), "scenes": {}}
     for key in planar:
         values = {f"planar/{k}": float(v) for k, v in planar[key].compute().items()}

@@ -7,10 +7,7 @@ CPU, for OpenCV's RANSAC."""
 
 from __future__ import annotations
 
-import functools
-import os
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -21,6 +18,7 @@ from torchmetrics import Metric
 from ..geometry import in_image, invert_homography, mutual_nearest_blocks, mutual_nearest_matches, warp_points
 from .auc import error_auc, threshold_auc
 from .states import concatenated
+from .threads import map_on_cpu_threads
 
 THRESHOLDS = (1.0, 3.0, 5.0, 10.0, 20.0)
 PLANAR_KEYS = ("rep", "ms", "mma", "mha")
@@ -107,9 +105,8 @@ def _corner_errors(src: np.ndarray, dst: np.ndarray, true: np.ndarray, h: int, w
                    thresholds_px: set[int]) -> dict[int, np.ndarray | None]:
     """Corner errors of the RANSAC homography at each whole-pixel threshold (None where estimation failed).
 
-    The estimates are independent and OpenCV releases the GIL, so they run on a pool of the CPU's threads:
-    one after the other, the five of MHA took ~20% (0.5 px localisation noise) to ~50% (1 px) of a pair's metric
-    time on 2 cores."""
+    The estimates are independent, so they run on the CPU threads of ``metrics.threads``; one after the other,
+    the five of MHA took ~20% (0.5 px localisation noise) to ~50% (1 px) of a pair's metric time on 2 cores."""
 
     def at(threshold_px: int) -> np.ndarray | None:
         est, _ = cv2.findHomography(src, dst, cv2.RANSAC, float(threshold_px), maxIters=1500, confidence=0.995)
@@ -118,17 +115,7 @@ def _corner_errors(src: np.ndarray, dst: np.ndarray, true: np.ndarray, h: int, w
         return np.linalg.norm(_apply(est, image_corners(h, w)) - true, axis=1)
 
     order = sorted(thresholds_px)
-    return dict(zip(order, _ransac_pool().map(at, order)))
-
-
-@functools.cache
-def _ransac_pool() -> ThreadPoolExecutor:
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return ThreadPoolExecutor(max_workers=max(1, min(cpus, 8)), thread_name_prefix="hykey-ransac")
-
-
-if hasattr(os, "register_at_fork"):  # a forked child (a DataLoader worker) has none of the parent's threads
-    os.register_at_fork(after_in_child=_ransac_pool.cache_clear)
+    return dict(zip(order, map_on_cpu_threads(at, order)))
 
 
 def _apply(h: np.ndarray, points: np.ndarray) -> np.ndarray:

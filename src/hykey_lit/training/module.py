@@ -20,6 +20,7 @@ from .. import config_checks as checks
 from ..geometry import mutual_nearest_matches
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
 from ..metrics import PlanarMetrics, PoseMetrics, pair_pose_error, planar_pair_metrics
+from ..metrics.threads import cpu_pool
 from ..models import HyKeyNet
 from ..models.spectral_input import SpectralInput, input_channels
 
@@ -360,6 +361,15 @@ class HyKeyLitModule(L.LightningModule):
         found = self.network.extract(outputs, top_k)
         b = batch["image0"].shape[0]
         size = (batch["image0"].shape[-2], batch["image0"].shape[-1])
+        # the pose pairs' USAC-MAGSAC runs on CPU threads while the planar pairs are scored
+        pending = []
+        for j, row in enumerate(batch["index2"].tolist()):
+            f0, f2 = found[row], found[2 * b + j]
+            m = mutual_nearest_matches(f0["descriptors"], f2["descriptors"]).cpu().numpy()
+            k0, k2 = f0["keypoints"].cpu().numpy(), f2["keypoints"].cpu().numpy()  # float32, as RANSAC gets them
+            args = (k0[m[:, 0]], k2[m[:, 1]], batch["K0"][j].cpu().numpy(), batch["K2"][j].cpu().numpy(),
+                    batch["R_02"][j].double().cpu().numpy(), batch["t_02"][j].double().cpu().numpy())
+            pending.append((row, j, len(m), cpu_pool().submit(pair_pose_error, *args)))
         for i in range(b):
             f0, f1 = found[i], found[b + i]
             result = planar_pair_metrics(f0["keypoints"], f0["descriptors"], f1["keypoints"], f1["descriptors"],
@@ -371,19 +381,12 @@ class HyKeyLitModule(L.LightningModule):
                              "corner_error": float(result["corner_error"][0]),
                              **{f"{k}@{t:g}": float(v) for k in ("rep", "ms", "mma", "mha")
                                 for t, v in zip(planar.thresholds, result[k])}})
-        errors = []
-        for j, row in enumerate(batch["index2"].tolist()):
-            f0, f2 = found[row], found[2 * b + j]
-            m = mutual_nearest_matches(f0["descriptors"], f2["descriptors"]).cpu().numpy()
-            k0, k2 = f0["keypoints"].cpu().numpy(), f2["keypoints"].cpu().numpy()  # float32, as RANSAC gets them
-            errors.append(pair_pose_error(k0[m[:, 0]], k2[m[:, 1]], batch["K0"][j].cpu().numpy(),
-                                          batch["K2"][j].cpu().numpy(),
-                                          batch["R_02"][j].double().cpu().numpy(),
-                                          batch["t_02"][j].double().cpu().numpy()))
-            if rows is not None:
+        errors = [future.result() for *_, future in pending]
+        if rows is not None:
+            for (row, j, matches, _), error in zip(pending, errors):
                 rows.append({"kind": "pose", "source": batch["source"][row], "scene": batch["scene"][row],
                              "frame0": int(batch["frame0"][row]), "frame2": int(batch["frame2"][j]),
-                             "matches": len(m), "error_deg": errors[-1]})
+                             "matches": matches, "error_deg": error})
         if errors:
             pose.update(errors)
 
