@@ -29,7 +29,9 @@ def faults_of_a_fresh_tensor():
     torch.empty(2**26).fill_(1.0)  # 256 MB, freed at once
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
 faults_of_a_fresh_tensor()
-print(min(faults_of_a_fresh_tensor() for _ in range(3)))
+# the best of 8: with kept memory the first few reuses can still fault (seen: 1-4 in a row, while small Python
+# objects settle into the freed chunk), then none; glibc's default faults on every one (a fresh mmap each time)
+print(min(faults_of_a_fresh_tensor() for _ in range(8)))
 """
 PAGES = 2**28 // 4096  # 4 KB pages of the 256 MB tensor
 
