@@ -86,6 +86,33 @@ def measure(fn: Callable[[], object], device: torch.device, repeats: int = 3, wa
     return Measurement(times[len(times) // 2], mem.peak / 2**20)
 
 
+def measure_rounds(fns: dict[str, Callable[[], object]], device: torch.device, rounds: int = 5,
+                   warmup: int = 1) -> dict[str, list[float]]:
+    """Wall seconds of each of ``fns`` in every round, the functions one after the other within a round (in
+    turn first): on a shared VM whose speed drifts by tens of percent over seconds, a ratio within a round
+    compares like with like, where medians taken minutes apart may not."""
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda *_: None)
+    names = list(fns)
+    for _ in range(warmup):
+        for name in names:
+            fns[name]()
+    sync(device)
+    times: dict[str, list[float]] = {name: [] for name in names}
+    for r in range(rounds):
+        for name in names[r % len(names):] + names[:r % len(names)]:
+            start = time.perf_counter()
+            fns[name]()
+            sync(device)
+            times[name].append(time.perf_counter() - start)
+    return times
+
+
+def median(values: list[float]) -> float:
+    ordered = sorted(values)
+    mid = len(ordered) // 2
+    return ordered[mid] if len(ordered) % 2 else 0.5 * (ordered[mid - 1] + ordered[mid])
+
+
 def print_table(headers: list[str], rows: list[list[str]]) -> None:
     """A GitHub-markdown table on stdout."""
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]

@@ -2,9 +2,10 @@
 float64, ``reference_metrics``) and now (distance matrices, mutual nearest neighbours and inlier counts on the
 model's device in float32; only the matches go to the CPU for OpenCV's RANSAC), the descriptor matching of a pair
 alone, and the pose pair (matching + USAC-MAGSAC). Projects the time of one paper validation (2,000 frames, each
-a planar pair and a real pair).
+a planar pair and a real pair). Each round runs every measurement once, so a speed-up is the median of
+ratios taken seconds apart (the range beside it): this shared VM's speed drifts more than that between runs.
 
-    python benchmarks/validation.py [--device cpu|cuda] [--pairs 20] [--repeats 5]
+    python benchmarks/validation.py [--device cpu|cuda] [--pairs 20] [--repeats 7]
 """
 
 from __future__ import annotations
@@ -19,12 +20,12 @@ import torch.nn.functional as F
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from _measure import measure, print_table
+from _measure import measure_rounds, median, print_table
 from hykey_lit.data import sample_homography
 from hykey_lit.data.randomness import rng_for
-from hykey_lit.geometry import in_image, mutual_nearest_matches, warp_points
-from hykey_lit.metrics import THRESHOLDS, pair_pose_error, planar_pair_metrics
-from hykey_lit.metrics.planar import _corner_errors
+from hykey_lit.geometry import in_image, invert_homography, mutual_nearest_matches, warp_points
+from hykey_lit.metrics import THRESHOLDS, pair_pose_error, planar_pair_metrics, submit_planar_pair
+from hykey_lit.metrics.planar import _ransac_homography, _repeated_dense, repeated_distances
 from hykey_lit.metrics.threads import map_on_cpu_threads
 from reference_metrics import _descriptor_matches, planar_pair_metrics_float64
 
@@ -75,7 +76,7 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=512)
     parser.add_argument("--top-k", type=int, default=1024)
     parser.add_argument("--pairs", type=int, default=20)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=7, help="rounds")
     parser.add_argument("--frames", type=int, default=2000, help="frames of the projected validation")
     parser.add_argument("--noise", type=float, default=0.5, help="keypoint localisation noise (px per axis)")
     args = parser.parse_args()
@@ -93,37 +94,60 @@ def main() -> None:
     def each(fn, pairs):  # noqa: ANN001, ANN202
         return lambda: [fn(*p) for p in pairs]
 
-    rows = []
-    before = measure(each(lambda *p: planar_pair_metrics_float64(*p, size, THRESHOLDS), planar), device,
-                     args.repeats).seconds / args.pairs
-    after = measure(each(lambda *p: planar_pair_metrics(*p, size), planar), device, args.repeats).seconds / args.pairs
-    match = measure(each(lambda kp0, d0, kp1, d1, hom: mutual_nearest_matches(d0, d1), planar), device,
-                    args.repeats).seconds / args.pairs
-    match_before = measure(each(lambda kp0, d0, kp1, d1, hom: _descriptor_matches(d0.cpu(), d1.cpu()), planar),
-                           device, args.repeats).seconds / args.pairs
-    pose = measure(each(pose_error, poses), device, args.repeats).seconds / args.pairs
-    pose_threads = measure(lambda: map_on_cpu_threads(lambda p: pose_error(*p), poses), device,
-                           args.repeats).seconds / args.pairs
+    covisible = []  # the repeatability's inputs, as planar_pair_metrics computes them
+    for kp0, _d0, kp1, _d1, hom in planar:
+        h01 = hom.to(device, torch.float64)
+        w01, w10 = warp_points(kp0[None], h01[None])[0], warp_points(kp1[None], invert_homography(h01)[None])[0]
+        c0, c1 = in_image(w01, h, w), in_image(w10, h, w)
+        covisible.append((kp0[c0], w01[c0], kp1[c1], w10[c1], max(THRESHOLDS)))
     ransac_inputs = []
     for kp0, d0, kp1, d1, hom in planar:  # the in-image matches, as planar_pair_metrics hands them to OpenCV
         m = mutual_nearest_matches(d0, d1).cpu()
         m0, m1 = kp0.cpu()[m[:, 0]], kp1.cpu()[m[:, 1]]
         inb = in_image(warp_points(m0[None].double(), hom[None])[0], h, w)
-        ransac_inputs.append((m0[inb].numpy(), m1[inb].numpy(), np.zeros((4, 2)), h, w, {int(t) for t in THRESHOLDS}))
-    ransac = measure(lambda: [_corner_errors(*r) for r in ransac_inputs], device, args.repeats).seconds / args.pairs
-    rows.append(["planar pair, before (CPU float64)", f"{1000 * before:.2f}", "1.00x"])
-    rows.append([f"planar pair, now ({device.type} float32 + CPU RANSAC)", f"{1000 * after:.2f}",
-                 f"{before / after:.2f}x"])
-    rows.append(["descriptor matching of a pair, before (arg-max both ways)", f"{1000 * match_before:.3f}", "1.00x"])
-    rows.append([f"descriptor matching of a pair, now ({device.type})", f"{1000 * match:.3f}",
-                 f"{match_before / match:.2f}x"])
-    rows.append(["the five RANSAC homographies of MHA (CPU threads)", f"{1000 * ransac:.2f}", ""])
-    rows.append(["pose pair (matching + MAGSAC + recoverPose), one after the other", f"{1000 * pose:.2f}", "1.00x"])
-    rows.append(["pose pair, the pairs on CPU threads (as validation does)", f"{1000 * pose_threads:.2f}",
-                 f"{pose / pose_threads:.2f}x"])
+        ransac_inputs.append((m0[inb].numpy(), m1[inb].numpy()))
+    fns = {
+        "planar before": each(lambda *p: planar_pair_metrics_float64(*p, size, THRESHOLDS), planar),
+        "planar now": each(lambda *p: planar_pair_metrics(*p, size), planar),
+        "planar piped": lambda: [pending.result() for pending in [submit_planar_pair(*p, size) for p in planar]],
+        "match before": each(lambda kp0, d0, kp1, d1, hom: _descriptor_matches(d0.cpu(), d1.cpu()), planar),
+        "match now": each(lambda kp0, d0, kp1, d1, hom: mutual_nearest_matches(d0, d1), planar),
+        "rep dense": each(_repeated_dense, covisible),
+        "rep now": each(repeated_distances, covisible),
+        "ransac": lambda: [map_on_cpu_threads(lambda t: _ransac_homography(*r, t), sorted({int(t) for t in THRESHOLDS}))
+                           for r in ransac_inputs],
+        "pose": each(pose_error, poses),
+        "pose threads": lambda: map_on_cpu_threads(lambda p: pose_error(*p), poses),
+    }
+    times = measure_rounds(fns, device, args.repeats)
+    ms = {k: 1000 * median(v) / args.pairs for k, v in times.items()}
+
+    def speed_up(before: str, now: str) -> str:  # the median and range of the ratios within rounds
+        ratios = sorted(b / a for b, a in zip(times[before], times[now]))
+        return f"{median(ratios):.2f}x ({ratios[0]:.2f}-{ratios[-1]:.2f})"
+
+    rows = [
+        ["planar pair, before (CPU float64)", f"{ms['planar before']:.2f}", "1.00x"],
+        [f"planar pair, now ({device.type} float32 + CPU RANSAC), each pair waited for", f"{ms['planar now']:.2f}",
+         speed_up("planar before", "planar now")],
+        ["planar pair, now, RANSAC and repeatability left to CPU threads (as validation does)",
+         f"{ms['planar piped']:.2f}", speed_up("planar before", "planar piped")],
+        ["descriptor matching of a pair, before (arg-max both ways)", f"{ms['match before']:.3f}", "1.00x"],
+        [f"descriptor matching of a pair, now ({device.type})", f"{ms['match now']:.3f}",
+         speed_up("match before", "match now")],
+        ["repeatability's mutual pairs, dense float32 matrix", f"{ms['rep dense']:.3f}", "1.00x"],
+        [f"repeatability's mutual pairs, now ({'KD-tree pairs' if device.type == 'cpu' else 'dense'})",
+         f"{ms['rep now']:.3f}", speed_up("rep dense", "rep now")],
+        ["the five RANSAC homographies of MHA (CPU threads)", f"{ms['ransac']:.2f}", ""],
+        ["pose pair (matching + MAGSAC + recoverPose), one after the other", f"{ms['pose']:.2f}", "1.00x"],
+        ["pose pair, the pairs on CPU threads (as validation does)", f"{ms['pose threads']:.2f}",
+         speed_up("pose", "pose threads")],
+    ]
+    before, after, pose, pose_threads = (ms[k] / 1000 for k in ("planar before", "planar piped", "pose",
+                                                                  "pose threads"))
     print(f"device {device}, {n} keypoints, {h}x{w}, noise {args.noise} px, {args.pairs} pairs, "
-          f"median of {args.repeats}, torch threads {torch.get_num_threads()}")
-    print_table(["per pair", "ms", "speed-up"], rows)
+          f"median of {args.repeats} rounds, torch threads {torch.get_num_threads()}")
+    print_table(["per pair", "ms", "speed-up (range over rounds)"], rows)
     print(f"\nprojected metric time of one validation of {args.frames} frames (a planar and a real pair each): "
           f"before {args.frames * (before + pose) / 60:.1f} min, "
           f"now {args.frames * (after + pose_threads) / 60:.1f} min")

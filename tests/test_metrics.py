@@ -7,7 +7,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from hykey_lit.geometry import mutual_nearest_blocks, warp_points
+from hykey_lit.geometry import first_best, mutual_nearest_pairs, mutual_nearest_within, warp_points
 from hykey_lit.metrics import (
     THRESHOLDS,
     PlanarMetrics,
@@ -65,19 +65,82 @@ def _numpy_mutual_nearest(matrix: np.ndarray, largest: bool) -> np.ndarray:
 
 
 @pytest.mark.parametrize("largest", [False, True])
-@pytest.mark.parametrize(("n", "m"), [(1, 1), (7, 1), (600, 1024), (1100, 300), (300, 5000)])
-def test_mutual_nearest_blocks_follow_the_first_best_rule_across_blocks(n: int, m: int, largest: bool) -> None:
-    # small integers: many exact ties inside a row, inside a column and between rows of different blocks
-    # (at m = 1024 a CPU block holds 256 rows)
+@pytest.mark.parametrize(("n", "m"), [(1, 1), (7, 1), (1, 40), (600, 1024), (1100, 300), (300, 5000)])
+def test_mutual_nearest_pairs_follow_the_first_best_rule(n: int, m: int, largest: bool) -> None:
+    # small integers: many exact ties inside a row, inside a column, inside and across the 32-entry segments
     rng = np.random.default_rng(n + m)
     matrix = rng.integers(0, 6, (n, m)).astype(np.float32)
     matrix[rng.random((n, m)) < 0.01] = np.inf if not largest else -np.inf  # masked entries, as the losses have
     tensor = torch.from_numpy(matrix)
-    index, value = mutual_nearest_blocks(lambda r0, r1: tensor[r0:r1], n, m, largest=largest)
+    index, value = mutual_nearest_pairs(tensor, largest=largest)
     expected = _numpy_mutual_nearest(matrix, largest)
     assert (index.numpy() == expected).all()
     assert np.array_equal(value.numpy(), (matrix.max if largest else matrix.min)(axis=1))
     assert (expected >= 0).sum() > 0
+    # batched: each matrix of a batch on its own
+    batch = torch.stack([tensor, tensor.flip(0), tensor.flip(1)])
+    index, _ = mutual_nearest_pairs(batch, largest=largest)
+    for got, single in zip(index, batch):
+        assert (got.numpy() == _numpy_mutual_nearest(single.numpy(), largest)).all()
+
+
+@pytest.mark.parametrize("shape", [(1,), (31,), (32,), (33,), (5, 97), (97, 5), (3, 64, 65), (2, 1, 7)])
+def test_first_best_is_argmin_and_argmax_with_ties(shape: tuple[int, ...]) -> None:
+    rng = np.random.default_rng(len(shape) + shape[-1])
+    values = torch.from_numpy(rng.integers(0, 3, shape).astype(np.float32))
+    for dim in range(-len(shape), len(shape)):
+        for largest in (False, True):
+            index, best = first_best(values, dim=dim, largest=largest)
+            expected = values.argmax(dim) if largest else values.argmin(dim)
+            assert torch.equal(index, expected), (dim, largest)
+            assert torch.equal(best, values.gather(dim % values.dim(), expected.unsqueeze(dim)).squeeze(dim))
+
+
+def test_mutual_nearest_within_equals_the_dense_rule_on_listed_entries() -> None:
+    """Sparse entries, everything else farther: the mutual pairs among rows that have entries are the dense
+    matrix's (with the unlisted entries at infinity), ties to the lowest index."""
+    rng = np.random.default_rng(3)
+    for case in range(40):
+        n, m = rng.integers(1, 80, 2)
+        matrix = rng.integers(0, 8, (n, m)).astype(np.float32)
+        matrix[rng.random((n, m)) < rng.uniform(0.1, 0.9)] = np.inf
+        dense = torch.from_numpy(matrix)
+        rows, cols = torch.nonzero(torch.isfinite(dense), as_tuple=True)
+        order = torch.randperm(len(rows), generator=torch.Generator().manual_seed(case))  # any order
+        rows, cols = rows[order], cols[order]
+        index, value = mutual_nearest_within(rows, cols, dense[rows, cols], int(n), int(m))
+        expected_index, expected_value = mutual_nearest_pairs(dense)
+        listed = torch.isfinite(expected_value)
+        assert torch.equal(value, expected_value)
+        assert torch.equal(index[listed], expected_index[listed]), case
+        assert (index[~listed] == -1).all()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_repeated_distances_from_the_kd_tree_equal_the_dense_matrix(seed: int) -> None:
+    """The CPU's KD-tree pairs give the dense matrix's mutual pairs within the radius, distances bit for bit:
+    random points, a grid (exact ties), duplicates, points seen once, and partners just inside and outside."""
+    from hykey_lit.geometry import in_image, invert_homography
+    from hykey_lit.metrics.planar import _repeated_dense, repeated_distances
+
+    g = torch.Generator().manual_seed(seed)
+    kp0 = torch.cat([torch.rand(500, 2, generator=g) * torch.tensor([511.0, 271.0]), grid_points(12) * 2.5])
+    kp0 = torch.cat([kp0, kp0[:40]])
+    hom = _homography().double() if seed % 2 else torch.eye(3, dtype=torch.float64)
+    kp1 = warp_points(kp0[None].double(), hom[None])[0].float()
+    kp1 = kp1 + (seed % 3 + 1) * torch.randn(kp1.shape, generator=g)
+    kp1[:30] = kp1[:30] + torch.tensor([19.99, 0.0]) if seed < 3 else kp1[:30] + torch.tensor([20.01, 0.0])
+    kp1 = kp1[torch.randperm(len(kp1), generator=g)]
+    w01 = warp_points(kp0[None], hom[None])[0]
+    w10 = warp_points(kp1[None], invert_homography(hom)[None])[0]
+    c0, c1 = in_image(w01, 272, 512), in_image(w10, 272, 512)
+    a, a_w, b, b_w = kp0[c0], w01[c0], kp1[c1], w10[c1]
+    for radius in (1.0, 5.0, 20.0):
+        sparse = repeated_distances(a, a_w, b, b_w, radius).sort().values
+        index, value = _repeated_dense(a, a_w, b, b_w, radius)
+        dense = value[(index >= 0) & (value <= radius)].sort().values
+        assert torch.equal(sparse, dense), radius
+        assert len(dense) >= 20
 
 
 def test_auc_definitions() -> None:
@@ -294,8 +357,9 @@ def test_device_metrics_equal_the_former_float64_ones_on_real_detections(tiny_da
 
 @pytest.mark.parametrize("seed", range(4))
 def test_repeatability_equals_the_former_float64_code_with_ties(seed: int) -> None:
-    """Repeatability by blocks of float32 rows gives the former float64 code's numbers on dense points with
-    duplicates and a grid (exact ties), under the identity and a real H, with points seen once (far partners)."""
+    """Repeatability (float32, the KD-tree's pairs on a CPU) gives the former float64 code's numbers on dense
+    points with duplicates and a grid (exact ties), under the identity and a real H, with points seen once (far
+    partners)."""
     import sys
     from pathlib import Path
 
@@ -375,3 +439,30 @@ def test_pose_errors_on_cpu_threads_equal_the_sequential_ones() -> None:
     reversed_order = [f.result() for f in [cpu_pool().submit(pair_pose_error, *job) for job in reversed(jobs)]]
     assert reversed_order[::-1] == sequential
     assert len(set(sequential)) == len(sequential)  # twelve different pairs, not one answer
+
+
+def test_submitted_planar_pairs_resolved_in_any_order_equal_the_waited_ones() -> None:
+    """``submit_planar_pair`` leaves the repeatability and MHA's RANSAC to CPU threads; resolving many pending
+    pairs late, in reverse order, gives what ``planar_pair_metrics`` gives pair by pair."""
+    from hykey_lit.metrics import submit_planar_pair
+
+    hom = _homography()
+    size = (272, 512)
+    pairs = []
+    for seed in range(6):
+        g = torch.Generator().manual_seed(seed)
+        kp0 = torch.rand(400, 2, generator=g) * torch.tensor([511.0, 271.0])
+        kp1 = warp_points(kp0[None].double(), hom[None].double())[0].float()
+        kp1 = kp1 + (0.5 + seed) * torch.randn(kp1.shape, generator=g)
+        desc0 = F.normalize(torch.randn(400, 32, generator=g), dim=1)
+        desc1 = F.normalize(desc0 + 0.3 * torch.randn(400, 32, generator=g), dim=1)
+        pairs.append((kp0, desc0, kp1, desc1, hom, size))
+    waited = [planar_pair_metrics(*pair) for pair in pairs]
+    pending = [submit_planar_pair(*pair) for pair in pairs]
+    late = [p.result() for p in reversed(pending)][::-1]
+    for a, b in zip(waited, late):
+        assert a.keys() == b.keys()
+        for key in a:
+            assert np.array_equal(a[key], b[key]), key
+    assert all(w["mha"][-1] > 0 and w["rep"][-1] > 0.5 for w in waited)
+    assert len({float(w["mma"][0]) for w in waited}) > 3  # the pairs differ

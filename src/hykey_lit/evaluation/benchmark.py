@@ -19,7 +19,14 @@ from tqdm import tqdm
 from ..data import HyKeyDataModule, discover_scenes, open_scene
 from ..data.samplers import evenly_spaced
 from ..geometry import fundamental_from_pose, sampson_distance, warp_points
-from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics, pair_pose_error, planar_pair_metrics
+from ..metrics import (
+    THRESHOLDS,
+    PendingPlanarPair,
+    PlanarMetrics,
+    PoseMetrics,
+    pair_pose_error,
+    submit_planar_pair,
+)
 from ..metrics.pose import FAILURE_DEG
 from ..metrics.threads import cpu_pool
 from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
@@ -145,6 +152,7 @@ def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = Fal
     pose = {"overall": PoseMetrics()}
     planar_rows, pose_rows = [], []
     pending: list[tuple[str, dict[str, Any], Future[float]]] = []
+    planar_pending: list[tuple[str, int, PendingPlanarPair]] = []
     scene_cache: dict[str, Any] = {}
     roots = dataset_roots(config.data)
     for rec in records:
@@ -152,15 +160,10 @@ def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = Fal
         planar.setdefault(scene, PlanarMetrics(THRESHOLDS))
         p0, p1 = rec["pred"][0], rec["pred"][1]
         matches = detector.match(p0["descriptors"], p1["descriptors"])
-        result = planar_pair_metrics(torch.from_numpy(p0["keypoints"]), torch.zeros(0),
-                                     torch.from_numpy(p1["keypoints"]), torch.zeros(0),
-                                     torch.from_numpy(rec["H_01"]), rec["size"], THRESHOLDS,
-                                     matches=torch.from_numpy(matches))
-        for key in ("overall", scene):
-            planar[key].update_pair(result)
-        planar_rows.append({"scene": scene, "frame0": rec["frame0"], "matches": int(result["matches"][0]),
-                            **{f"{k}@{t:g}": float(v) for k in ("rep", "ms", "mma", "mha")
-                               for t, v in zip(THRESHOLDS, result[k])}})
+        # MHA's RANSAC homographies on CPU threads while the next records are scored
+        planar_pending.append((scene, rec["frame0"], submit_planar_pair(
+            torch.from_numpy(p0["keypoints"]), torch.zeros(0), torch.from_numpy(p1["keypoints"]), torch.zeros(0),
+            torch.from_numpy(rec["H_01"]), rec["size"], THRESHOLDS, matches=torch.from_numpy(matches))))
         if "frame2" in rec:
             p2 = rec["pred"][2]
             m = detector.match(p0["descriptors"], p2["descriptors"])
@@ -175,6 +178,13 @@ def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = Fal
             if sc.has_depth:
                 row.update(exact_match_precision_recall(sc, rec, m))
             pending.append((scene, row, future))
+    for scene, frame0, pending_pair in planar_pending:
+        result = pending_pair.result()
+        for key in ("overall", scene):
+            planar[key].update_pair(result)
+        planar_rows.append({"scene": scene, "frame0": frame0, "matches": int(result["matches"][0]),
+                            **{f"{k}@{t:g}": float(v) for k in ("rep", "ms", "mma", "mha")
+                               for t, v in zip(THRESHOLDS, result[k])}})
     for scene, row, future in pending:
         error = future.result()
         pose.setdefault(scene, PoseMetrics())

@@ -4,15 +4,17 @@ them): homography warps and in-image tests, epipolar geometry from a known pose,
 from .epipolar import fundamental_from_pose, sampson_distance
 from .homography import in_image, invert_homography, warp_images, warp_points
 from .matching import (
+    first_best,
     hamming_distance,
     mutual_nearest,
-    mutual_nearest_blocks,
     mutual_nearest_indices,
     mutual_nearest_matches,
+    mutual_nearest_pairs,
+    mutual_nearest_within,
 )
 
 __all__ = [
-    "fundamental_from_pose", "hamming_distance", "in_image", "invert_homography", "mutual_nearest",
-    "mutual_nearest_blocks", "mutual_nearest_indices", "mutual_nearest_matches", "sampson_distance", "warp_images",
-    "warp_points",
+    "first_best", "fundamental_from_pose", "hamming_distance", "in_image", "invert_homography", "mutual_nearest",
+    "mutual_nearest_indices", "mutual_nearest_matches", "mutual_nearest_pairs", "mutual_nearest_within",
+    "sampson_distance", "warp_images", "warp_points",
 ]

@@ -6,23 +6,70 @@ kornia's ``match_mnn`` works on one pair at a time with L2 distances; the losses
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import threading
 
 import numpy as np
 import torch
 from torch import Tensor
 
 
+def first_best(values: Tensor, dim: int = -1, largest: bool = False) -> tuple[Tensor, Tensor]:
+    """``argmin`` / ``argmax`` of ``values`` along ``dim`` with ties to the lowest index, and the extreme value.
+
+    The same answer as ``torch.argmin`` / ``argmax`` (NaN aside: an unspecified index), found from segment
+    extremes: the extreme of every run of entries, the first run that holds the overall extreme, then the first
+    entry inside that run. On a CPU ``argmax`` across rows is a strided scalar loop while ``amax`` is vectorised:
+    1024 x 1024 float32 from memory, 2 cores: down the columns 1.0 ms against ``argmax``'s 2.3-2.5 ms, along
+    the rows 0.8-0.9 ms against 0.9-1.2 ms. On a GPU it is a handful of small kernels."""
+    dim = dim % values.dim()
+    n = values.shape[dim]
+    extreme = torch.amax if largest else torch.amin
+    if n == 0:
+        shape = values.shape[:dim] + values.shape[dim + 1:]
+        empty = torch.full(shape, -float("inf") if largest else float("inf"), dtype=values.dtype, device=values.device)
+        return torch.zeros(shape, dtype=torch.long, device=values.device), empty
+    w = min(_SEGMENT if values.stride(dim) == 1 else _STRIDED_SEGMENT, n)
+    runs = n // w
+    segments = extreme(values.narrow(dim, 0, runs * w).unflatten(dim, (runs, w)), dim=dim + 1)
+    if runs * w < n:
+        segments = torch.cat([segments, extreme(values.narrow(dim, runs * w, n - runs * w), dim=dim, keepdim=True)],
+                             dim=dim)
+    best = extreme(segments, dim=dim, keepdim=True)
+    shape = [1] * values.dim()
+    shape[dim] = -1
+    # positions as floats (exact below 2**24) for a vectorised ``amin``; "none" past the end, for NaN rows
+    order = torch.arange(max(segments.shape[dim], w), device=values.device, dtype=torch.float32).view(shape)
+    run = torch.where(segments == best, order.narrow(dim, 0, segments.shape[dim]), float(segments.shape[dim]))
+    run = run.amin(dim=dim, keepdim=True).long()
+    inside = (run * w + order.narrow(dim, 0, w).long()).clamp_(max=n - 1)  # past the end: the last entry again
+    first = torch.where(values.gather(dim, inside) == best, order.narrow(dim, 0, w), float(w))
+    index = (run * w + first.amin(dim=dim, keepdim=True).long()).clamp_(max=n - 1)
+    return index.squeeze(dim), best.squeeze(dim)
+
+
+# entries per segment: along memory, long runs (one vectorised inner reduction each); across rows, short runs
+# (the gather of a column's run touches a cache line per row): the fastest on 1024 x 1024, 2 cores
+_SEGMENT, _STRIDED_SEGMENT = 64, 16
+
+
+def mutual_nearest_pairs(matrix: Tensor, largest: bool = False) -> tuple[Tensor, Tensor]:
+    """Mutual nearest neighbours of a (..., N, M) matrix: (..., N) long, the mutual nearest column of each row
+    or -1, and (..., N) the row's best value. Ties go to the lowest index: row i's first best column j is a
+    match when i is column j's first best row."""
+    cols, value = first_best(matrix, dim=-1, largest=largest)
+    if matrix.shape[-2] == 0 or matrix.shape[-1] == 0:
+        return torch.full(matrix.shape[:-1], -1, dtype=torch.long, device=matrix.device), value
+    rows, _ = first_best(matrix, dim=-2, largest=largest)
+    own = torch.arange(matrix.shape[-2], device=matrix.device)
+    mutual = rows.gather(-1, cols) == own
+    return torch.where(mutual, cols, -1), value
+
+
 def mutual_nearest_indices(distance: Tensor, threshold: float = float("inf")) -> Tensor:
     """(B, N, M) distances -> (B, N) long: the column j that is row i's mutual nearest neighbour with
-    distance < ``threshold``, or -1. Ties go to the lowest index (the rule of ``mutual_nearest_blocks``)."""
-    b, n, m = distance.shape
-    out = torch.full((b, n), -1, dtype=torch.long, device=distance.device)
-    for i, matrix in enumerate(distance):
-        index, value = mutual_nearest_blocks(lambda r0, r1, d=matrix: d[r0:r1], n, m,
-                                             device=distance.device)
-        out[i] = torch.where(value < threshold, index, out[i])
-    return out
+    distance < ``threshold``, or -1. Ties go to the lowest index."""
+    index, value = mutual_nearest_pairs(distance)
+    return torch.where(value < threshold, index, -1)
 
 
 def mutual_nearest(distance: Tensor, threshold: float = float("inf")) -> Tensor:
@@ -34,42 +81,27 @@ def mutual_nearest(distance: Tensor, threshold: float = float("inf")) -> Tensor:
     return out
 
 
-def mutual_nearest_blocks(block: Callable[[int, int], Tensor], n: int, m: int, largest: bool = False,
-                          device: torch.device | None = None) -> tuple[Tensor, Tensor]:
-    """Mutual nearest neighbours of an (N, M) matrix given a block at a time: ``block(r0, r1)`` -> (r1 - r0, M).
+def mutual_nearest_within(rows: Tensor, cols: Tensor, distance: Tensor, n: int, m: int) -> tuple[Tensor, Tensor]:
+    """Mutual nearest neighbours of a sparse (N, M) distance matrix, given as the entries (rows, cols, distance)
+    (distance >= 0; every other entry is farther than all of these). The same answer as
+    ``mutual_nearest_pairs`` on the dense matrix for each pair whose distance is at most the largest radius
+    within which the entries are complete: (N,) long, the mutual column or -1, and (N,) the row's best
+    distance (inf for a row without entries).
 
-    Returns (N,) long, the mutual nearest column of each row or -1, and (N,) its value. The same answer as
-    ``mutual_nearest_indices`` on the whole matrix (ties to the lowest index). On a CPU the blocks stay under
-    1 MB: a whole 1024 x 1024 float32 matrix is a fresh 4 MB allocation per pair, which glibc and transparent
-    huge pages fault in anew each time (5 ms against 0.9 ms for the product itself, measured with
-    THP_MEM_ALLOC_ENABLE=1); on other devices one block."""
-    device = device if device is not None else torch.device("cpu")
-    if n == 0 or m == 0:
-        return torch.full((n,), -1, dtype=torch.long, device=device), torch.zeros(n, device=device)
-    rows = max(1, 2**18 // m) if device.type == "cpu" else n
-    arg, extreme = (torch.argmax, torch.amax) if largest else (torch.argmin, torch.amin)
-    # row numbers as floats, exact below 2**24, with n for "none": the float reduction of a masked copy finds a
-    # column's first best row 2-3x faster on a 2-core CPU than argmin/argmax along dim 0 (a strided index
-    # reduction), measured op by op
-    row_number = torch.arange(rows, device=device, dtype=torch.float32)[:, None]
-    none = torch.tensor(float(n), device=device)
-    row_value, row_index, col_value, col_index = [], [], None, None
-    for r0 in range(0, n, rows):
-        values = block(r0, min(r0 + rows, n))
-        index = arg(values, dim=1)  # the first best column of each row
-        row_index.append(index)
-        row_value.append(values.gather(1, index[:, None])[:, 0])
-        cbest = extreme(values, dim=0)
-        cindex = torch.where(values == cbest, row_number[:len(values)] + r0, none).amin(dim=0)
-        if col_value is None:
-            col_value, col_index = cbest, cindex
-        else:  # a later block wins only when strictly better: ties stay with the lower row
-            better = cbest > col_value if largest else cbest < col_value
-            col_value = torch.where(better, cbest, col_value)
-            col_index = torch.where(better, cindex, col_index)
-    best01, value = torch.cat(row_index), torch.cat(row_value)
-    mutual = col_index[best01] == torch.arange(n, device=best01.device, dtype=torch.float32)
-    return torch.where(mutual, best01, torch.full_like(best01, -1)), value
+    One ``scatter_reduce`` a side: for non-negative floats the bit pattern orders as the value, so
+    ``bits << 32 | column`` takes the nearest column and, among equally near ones, the lowest."""
+    none = torch.iinfo(torch.int64).max
+    bits = distance.float().view(torch.int32).long() << 32
+    row_best = torch.full((n,), none, dtype=torch.long, device=rows.device)
+    row_best.scatter_reduce_(0, rows, bits | cols, "amin")
+    col_best = torch.full((m,), none, dtype=torch.long, device=rows.device)
+    col_best.scatter_reduce_(0, cols, bits | rows, "amin")
+    found = row_best != none
+    col = row_best & 0xFFFFFFFF
+    row_of_col = col_best & 0xFFFFFFFF
+    mutual = found & (row_of_col[col.clamp_(max=max(m - 1, 0))] == torch.arange(n, device=rows.device))
+    value = torch.where(found, (row_best >> 32).int().view(torch.float32), float("inf"))
+    return torch.where(mutual, col, -1), value
 
 
 def mutual_nearest_matches(desc0: Tensor, desc1: Tensor) -> Tensor:
@@ -77,17 +109,29 @@ def mutual_nearest_matches(desc0: Tensor, desc1: Tensor) -> Tensor:
 
     Runs on the descriptors' device in float32 (no thresholds, as in the paper's evaluation)."""
     a, b = desc0.float(), desc1.float()
-    bt = b.T.contiguous()
-    buffer: list[Tensor] = []
-
-    def similarity(r0: int, r1: int) -> Tensor:  # every block into one buffer: one allocation per pair
-        if not buffer:
-            buffer.append(torch.empty(r1 - r0, bt.shape[1], device=a.device))
-        return torch.mm(a[r0:r1], bt, out=buffer[0][:r1 - r0])
-
-    index, _ = mutual_nearest_blocks(similarity, a.shape[0], b.shape[0], largest=True, device=a.device)
+    with torch.no_grad():
+        similarity = torch.mm(a, b.T, out=_similarity_buffer(a.shape[0], b.shape[0], a.device))
+        index, _ = mutual_nearest_pairs(similarity, largest=True)
     rows = torch.nonzero(index >= 0)[:, 0]
     return torch.stack([rows, index[rows]], dim=1)
+
+
+_buffers = threading.local()
+
+
+def _similarity_buffer(n: int, m: int, device: torch.device) -> Tensor | None:
+    """On a CPU, one similarity matrix per thread, reused: PyTorch's CPU allocator has no cache, and a fresh
+    4 MB matrix per pair is faulted in anew each time (~1 ms of a 1024 x 1024 match here). None elsewhere (the
+    device's caching allocator reuses memory) and above 64 MB (not worth keeping for the rest of the process)."""
+    if device.type != "cpu" or n * m > _KEPT_SIMILARITY:
+        return None
+    buffer = getattr(_buffers, "similarity", None)
+    if buffer is None or buffer.numel() < n * m:
+        buffer = _buffers.similarity = torch.empty(n * m)
+    return buffer[:n * m].view(n, m)
+
+
+_KEPT_SIMILARITY = 2**24  # float32 entries: 4096 x 4096 keypoints
 
 
 def hamming_distance(desc0: np.ndarray, desc1: np.ndarray) -> Tensor:

@@ -2,11 +2,18 @@
 
 from ..geometry import mutual_nearest_matches
 from .auc import error_auc, pose_auc_1deg, threshold_auc
-from .planar import CORNER_THRESHOLDS, THRESHOLDS, PlanarMetrics, planar_pair_metrics
+from .planar import (
+    CORNER_THRESHOLDS,
+    THRESHOLDS,
+    PendingPlanarPair,
+    PlanarMetrics,
+    planar_pair_metrics,
+    submit_planar_pair,
+)
 from .pose import POSE_THRESHOLDS, PoseMetrics, estimate_relative_pose, pair_pose_error, pose_error
 
 __all__ = [
-    "CORNER_THRESHOLDS", "POSE_THRESHOLDS", "THRESHOLDS", "PlanarMetrics", "PoseMetrics", "error_auc",
-    "estimate_relative_pose", "mutual_nearest_matches", "pair_pose_error", "planar_pair_metrics", "pose_auc_1deg",
-    "pose_error", "threshold_auc",
+    "CORNER_THRESHOLDS", "POSE_THRESHOLDS", "THRESHOLDS", "PendingPlanarPair", "PlanarMetrics", "PoseMetrics",
+    "error_auc", "estimate_relative_pose", "mutual_nearest_matches", "pair_pose_error", "planar_pair_metrics",
+    "pose_auc_1deg", "pose_error", "submit_planar_pair", "threshold_auc",
 ]

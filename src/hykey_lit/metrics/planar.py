@@ -8,17 +8,26 @@ CPU, for OpenCV's RANSAC."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import Future
 
 import cv2
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 from torch import Tensor
 from torchmetrics import Metric
 
-from ..geometry import in_image, invert_homography, mutual_nearest_blocks, mutual_nearest_matches, warp_points
+from ..geometry import (
+    in_image,
+    invert_homography,
+    mutual_nearest_matches,
+    mutual_nearest_pairs,
+    mutual_nearest_within,
+    warp_points,
+)
 from .auc import error_auc, threshold_auc
 from .states import concatenated
-from .threads import map_on_cpu_threads
+from .threads import cpu_pool
 
 THRESHOLDS = (1.0, 3.0, 5.0, 10.0, 20.0)
 PLANAR_KEYS = ("rep", "ms", "mma", "mha")
@@ -30,6 +39,38 @@ CORNER_RANSAC_PX = 3
 def _pixel_distance(a: Tensor, b: Tensor) -> Tensor:
     # exact differences: cdist's matrix-product shortcut loses ~5e-3 px at 500 px coordinates in float32
     return torch.cdist(a, b, compute_mode="donot_use_mm_for_euclid_dist")
+
+
+def repeated_distances(a: Tensor, a_warped: Tensor, b: Tensor, b_warped: Tensor, radius: float) -> Tensor:
+    """The distances, at most ``radius``, of the mutual nearest pairs of two covisible keypoint sets under
+    d_ij = (|a_i - H^-1 b_j| + |H a_i - b_j|) / 2 (``a_warped`` = H a, ``b_warped`` = H^-1 b), in any order.
+
+    On a GPU from the dense (N, M) matrix. On a CPU from the pairs within reach only: with u, v the two
+    distances, |(a_i, H a_i) - (H^-1 b_j, b_j)| = sqrt(u^2 + v^2) <= u + v = 2 d_ij, so a KD-tree (scipy) lists
+    every pair with d_ij <= r in a 4-D ball of radius 2r (~10k of the 1M pairs at 1024 keypoints, r = 20 px).
+    A row's nearest neighbour within r, ties included, is then among its listed pairs, so the mutual pairs
+    within r are the dense matrix's; the distances are the same float32 operations (tested equal). Measured
+    on 2 cores at 1024 keypoints: 2.1-3.3 ms against 4.2-7.6 ms for the dense matrix."""
+    near = _repeated_dense if a.device.type != "cpu" else _repeated_sparse
+    index, value = near(a, a_warped, b, b_warped, radius)
+    return value[(index >= 0) & (value <= radius)]
+
+
+def _repeated_dense(a: Tensor, a_warped: Tensor, b: Tensor, b_warped: Tensor, radius: float) -> tuple[Tensor, Tensor]:
+    matrix = _pixel_distance(a, b_warped).add_(_pixel_distance(a_warped, b)).mul_(0.5)
+    return mutual_nearest_pairs(matrix)
+
+
+def _repeated_sparse(a: Tensor, a_warped: Tensor, b: Tensor, b_warped: Tensor, radius: float) -> tuple[Tensor, Tensor]:
+    p, q = torch.cat([a, a_warped], dim=1), torch.cat([b_warped, b], dim=1)
+    reach = 2 * radius * (1 + 1e-4) + 1e-3  # float32 rounding of d against the tree's float64 distances
+    pairs = cKDTree(p.numpy()).sparse_distance_matrix(cKDTree(q.numpy()), reach, output_type="ndarray")
+    rows = torch.from_numpy(np.ascontiguousarray(pairs["i"], dtype=np.int64))
+    cols = torch.from_numpy(np.ascontiguousarray(pairs["j"], dtype=np.int64))
+    diff = p.index_select(0, rows) - q.index_select(0, cols)
+    # the reduction of cdist's exact mode, bit for bit: cdist(x, y)[i, j] == (x[i] - y[j]).norm()
+    d = diff[:, :2].norm(dim=1).add_(diff[:, 2:].norm(dim=1)).mul_(0.5)
+    return mutual_nearest_within(rows, cols, d, len(a), len(b))
 
 
 def image_corners(height: int, width: int) -> np.ndarray:
@@ -51,6 +92,48 @@ def planar_pair_metrics(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, 
         ``rep``, ``ms``, ``mma``, ``mha``: arrays over ``thresholds``; ``matches``: the number of MNN matches;
         ``corner_error``: the mean corner error (px) of the homography estimated at 3 px, inf on failure.
     """
+    return submit_planar_pair(kp0, desc0, kp1, desc1, h01, size, thresholds, matches).result()
+
+
+class PendingPlanarPair:
+    """A pair's planar metrics whose repeatability and RANSAC homographies may still be running on the CPU
+    threads; ``result()`` waits for them and returns what ``planar_pair_metrics`` returns."""
+
+    def __init__(self, out: dict[str, np.ndarray], thresholds: Sequence[float], repeated: Future[Tensor] | None,
+                 covisible: float, estimates: dict[int, Future[np.ndarray | None]], true_corners: np.ndarray,
+                 size: tuple[int, int]) -> None:
+        self._out, self._thresholds, self._repeated, self._covisible = out, thresholds, repeated, covisible
+        self._estimates, self._true, self._size = estimates, true_corners, size
+
+    def result(self) -> dict[str, np.ndarray]:
+        out = self._out
+        if self._repeated is not None:
+            dist = self._repeated.result().cpu().double().numpy()
+            out["rep"] = (dist[:, None] <= np.asarray(self._thresholds)).sum(0) / self._covisible
+            self._repeated = None
+        if not self._estimates:
+            return out
+        corners = image_corners(*self._size)
+        errors = {t: None if (est := f.result()) is None else np.linalg.norm(_apply(est, corners) - self._true, axis=1)
+                  for t, f in self._estimates.items()}
+        self._estimates = {}
+        for k, t in enumerate(self._thresholds):
+            cerr = errors[int(t)]
+            if cerr is None or cerr.mean() > max(5 * t, 50):
+                continue
+            out["mha"][k] = (cerr <= t).mean()
+        if errors[CORNER_RANSAC_PX] is not None:
+            out["corner_error"] = np.array([errors[CORNER_RANSAC_PX].mean()])
+        return out
+
+
+def submit_planar_pair(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, h01: Tensor,
+                       size: tuple[int, int], thresholds: Sequence[float] = THRESHOLDS,
+                       matches: Tensor | None = None) -> PendingPlanarPair:
+    """``planar_pair_metrics`` with MHA's RANSAC homographies (and, on a CPU, the repeatability) left running
+    on the CPU threads; the rest is done when this returns. Scoring the next pair meanwhile keeps the cores
+    (and a GPU) busy while OpenCV estimates: on 2 cores 1.1-1.3x more pairs a second than waiting for each at
+    0.5 px localisation noise, 1.7-1.8x at 1 px (``benchmarks/validation.py``)."""
     h, w = size
     n_t = len(thresholds)
     out = {k: np.zeros(n_t) for k in PLANAR_KEYS}
@@ -64,58 +147,46 @@ def planar_pair_metrics(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, 
     n0, n1 = int(cov0.sum()), int(cov1.sum())
     n_cov = 0.5 * (n0 + n1)
     taus = torch.tensor(thresholds, device=device, dtype=torch.float32)
-    if n0 and n1:
-        a, a_warped, b, b_warped = kp0[cov0], w01[cov0], kp1[cov1], w10[cov1]
-
-        def distance(r0: int, r1: int) -> Tensor:  # d_ij = (|k0_i - H^-1 k1_j| + |H k0_i - k1_j|) / 2
-            return _pixel_distance(a[r0:r1], b_warped).add_(_pixel_distance(a_warped[r0:r1], b)).mul_(0.5)
-
-        index, value = mutual_nearest_blocks(distance, n0, n1, device=device)
-        dist = value[index >= 0]
-        out["rep"] = (dist[:, None] <= taus).sum(0).cpu().double().numpy() / n_cov
+    repeated: Future[Tensor] | None = None
+    if n0 and n1:  # on a CPU thread (KD-tree and small ops: one core) while this one matches descriptors
+        args = (kp0[cov0], w01[cov0], kp1[cov1], w10[cov1], max(thresholds))
+        repeated = cpu_pool().submit(repeated_distances, *args) if device.type == "cpu" else _done(
+            repeated_distances(*args))
     if matches is None:
         matches = mutual_nearest_matches(desc0.to(device), desc1.to(device))
     matches = torch.as_tensor(matches, dtype=torch.long, device=device).reshape(-1, 2)
     out["matches"] = np.array([len(matches)])
-    if len(matches) == 0:
-        return out
-    m0, m1 = kp0[matches[:, 0]], kp1[matches[:, 1]]
-    proj = warp_points(m0[None], h01[None])[0]
-    inb = in_image(proj, h, w)
-    err = (proj - m1).norm(dim=1)[inb]
-    inliers = (err[:, None] <= taus).sum(0).cpu().double().numpy()
-    out["ms"] = inliers / max(n_cov, 1)
-    out["mma"] = inliers / len(matches)
-    src, dst = m0[inb].cpu().numpy(), m1[inb].cpu().numpy()
-    if len(src) >= 4:
-        true = _apply(h01.cpu().numpy(), image_corners(h, w))
-        corner_errors = _corner_errors(src, dst, true, h, w, {int(t) for t in thresholds} | {CORNER_RANSAC_PX})
-        for k, t in enumerate(thresholds):
-            cerr = corner_errors[int(t)]
-            if cerr is None or cerr.mean() > max(5 * t, 50):
-                continue
-            out["mha"][k] = (cerr <= t).mean()
-        cerr = corner_errors[CORNER_RANSAC_PX]
-        if cerr is not None:
-            out["corner_error"] = np.array([cerr.mean()])
-    return out
+    estimates: dict[int, Future[np.ndarray | None]] = {}
+    if len(matches):
+        m1 = kp1[matches[:, 1]]
+        proj = w01[matches[:, 0]]
+        inb = in_image(proj, h, w)
+        err = (proj - m1).norm(dim=1)[inb]
+        inliers = (err[:, None] <= taus).sum(0).cpu().double().numpy()
+        out["ms"] = inliers / max(n_cov, 1)
+        out["mma"] = inliers / len(matches)
+        src, dst = kp0[matches[:, 0]][inb].cpu().numpy(), m1[inb].cpu().numpy()
+        if len(src) >= 4:  # on the CPU threads while the repeatability is computed here
+            whole_px = sorted({int(t) for t in thresholds} | {CORNER_RANSAC_PX})
+            estimates = {t: cpu_pool().submit(_ransac_homography, src, dst, t) for t in whole_px}
+    true_corners = _apply(h01.cpu().numpy(), image_corners(h, w))
+    return PendingPlanarPair(out, thresholds, repeated, n_cov, estimates, true_corners, size)
 
 
-def _corner_errors(src: np.ndarray, dst: np.ndarray, true: np.ndarray, h: int, w: int,
-                   thresholds_px: set[int]) -> dict[int, np.ndarray | None]:
-    """Corner errors of the RANSAC homography at each whole-pixel threshold (None where estimation failed).
+def _done(value: Tensor) -> Future[Tensor]:
+    future: Future[Tensor] = Future()
+    future.set_result(value)
+    return future
 
-    The estimates are independent, so they run on the CPU threads of ``metrics.threads``; one after the other,
-    the five of MHA took ~20% (0.5 px localisation noise) to ~50% (1 px) of a pair's metric time on 2 cores."""
 
-    def at(threshold_px: int) -> np.ndarray | None:
-        est, _ = cv2.findHomography(src, dst, cv2.RANSAC, float(threshold_px), maxIters=1500, confidence=0.995)
-        if est is None or not np.isfinite(est).all():
-            return None
-        return np.linalg.norm(_apply(est, image_corners(h, w)) - true, axis=1)
+def _ransac_homography(src: np.ndarray, dst: np.ndarray, threshold_px: int) -> np.ndarray | None:
+    """OpenCV's RANSAC homography at a whole-pixel threshold (the reference's settings), None on failure.
 
-    order = sorted(thresholds_px)
-    return dict(zip(order, map_on_cpu_threads(at, order)))
+    The estimates are independent and OpenCV releases the GIL, so a pair's run side by side on the CPU threads
+    of ``metrics.threads``; one after the other, the five of MHA took ~20% (0.5 px localisation noise) to ~50%
+    (1 px) of a pair's metric time on 2 cores."""
+    est, _ = cv2.findHomography(src, dst, cv2.RANSAC, float(threshold_px), maxIters=1500, confidence=0.995)
+    return est if est is not None and np.isfinite(est).all() else None
 
 
 def _apply(h: np.ndarray, points: np.ndarray) -> np.ndarray:

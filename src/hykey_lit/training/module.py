@@ -19,7 +19,7 @@ from torch import Tensor, nn
 from .. import config_checks as checks
 from ..geometry import mutual_nearest_matches
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
-from ..metrics import PlanarMetrics, PoseMetrics, pair_pose_error, planar_pair_metrics
+from ..metrics import PlanarMetrics, PoseMetrics, pair_pose_error, submit_planar_pair
 from ..metrics.threads import cpu_pool
 from ..models import HyKeyNet
 from ..models.spectral_input import SpectralInput, input_channels
@@ -370,10 +370,12 @@ class HyKeyLitModule(L.LightningModule):
             args = (k0[m[:, 0]], k2[m[:, 1]], batch["K0"][j].cpu().numpy(), batch["K2"][j].cpu().numpy(),
                     batch["R_02"][j].double().cpu().numpy(), batch["t_02"][j].double().cpu().numpy())
             pending.append((row, j, len(m), cpu_pool().submit(pair_pose_error, *args)))
-        for i in range(b):
-            f0, f1 = found[i], found[b + i]
-            result = planar_pair_metrics(f0["keypoints"], f0["descriptors"], f1["keypoints"], f1["descriptors"],
-                                         batch["H_01"][i], size, planar.thresholds)
+        # each planar pair's RANSAC homographies too, while the next pair is matched
+        scored = [submit_planar_pair(found[i]["keypoints"], found[i]["descriptors"], found[b + i]["keypoints"],
+                                     found[b + i]["descriptors"], batch["H_01"][i], size, planar.thresholds)
+                  for i in range(b)]
+        for i, pending_pair in enumerate(scored):
+            result = pending_pair.result()
             planar.update_pair(result)
             if rows is not None:
                 rows.append({"kind": "planar", "source": batch["source"][i], "scene": batch["scene"][i],
