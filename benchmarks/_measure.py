@@ -107,12 +107,6 @@ def measure_rounds(fns: dict[str, Callable[[], object]], device: torch.device, r
     return times
 
 
-def median(values: list[float]) -> float:
-    ordered = sorted(values)
-    mid = len(ordered) // 2
-    return ordered[mid] if len(ordered) % 2 else 0.5 * (ordered[mid - 1] + ordered[mid])
-
-
 def print_table(headers: list[str], rows: list[list[str]]) -> None:
     """A GitHub-markdown table on stdout."""
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]

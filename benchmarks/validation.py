@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from statistics import median
 
 import numpy as np
 import torch
@@ -20,13 +21,13 @@ import torch.nn.functional as F
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from _measure import measure_rounds, median, print_table
+from _measure import measure_rounds, print_table
 from hykey_lit.data import sample_homography
 from hykey_lit.data.randomness import rng_for
 from hykey_lit.geometry import in_image, invert_homography, mutual_nearest_matches, warp_points
 from hykey_lit.metrics import THRESHOLDS, pair_pose_error, planar_pair_metrics, submit_planar_pair
 from hykey_lit.metrics.planar import _ransac_homography, _repeated_dense, repeated_distances
-from hykey_lit.metrics.threads import map_on_cpu_threads
+from hykey_lit.metrics.threads import cpu_pool
 from reference_metrics import _descriptor_matches, planar_pair_metrics_float64
 
 
@@ -106,6 +107,7 @@ def main() -> None:
         m0, m1 = kp0.cpu()[m[:, 0]], kp1.cpu()[m[:, 1]]
         inb = in_image(warp_points(m0[None].double(), hom[None])[0], h, w)
         ransac_inputs.append((m0[inb].numpy(), m1[inb].numpy()))
+    whole_px = sorted({int(t) for t in THRESHOLDS})
     fns = {
         "planar before": each(lambda *p: planar_pair_metrics_float64(*p, size, THRESHOLDS), planar),
         "planar now": each(lambda *p: planar_pair_metrics(*p, size), planar),
@@ -114,10 +116,9 @@ def main() -> None:
         "match now": each(lambda kp0, d0, kp1, d1, hom: mutual_nearest_matches(d0, d1), planar),
         "rep dense": each(_repeated_dense, covisible),
         "rep now": each(repeated_distances, covisible),
-        "ransac": lambda: [map_on_cpu_threads(lambda t: _ransac_homography(*r, t), sorted({int(t) for t in THRESHOLDS}))
-                           for r in ransac_inputs],
+        "ransac": lambda: [list(cpu_pool().map(lambda t: _ransac_homography(*r, t), whole_px)) for r in ransac_inputs],
         "pose": each(pose_error, poses),
-        "pose threads": lambda: map_on_cpu_threads(lambda p: pose_error(*p), poses),
+        "pose threads": lambda: list(cpu_pool().map(lambda p: pose_error(*p), poses)),
     }
     times = measure_rounds(fns, device, args.repeats)
     ms = {k: 1000 * median(v) / args.pairs for k, v in times.items()}

@@ -419,7 +419,7 @@ def test_magsac_gets_float32_points_as_in_the_reference() -> None:
 def test_pose_errors_on_cpu_threads_equal_the_sequential_ones() -> None:
     """Validation and evaluate hand the pose pairs to a pool of threads: USAC-MAGSAC seeds its generator per call,
     so any thread, in any order, gives the sequential results (the design relies on it)."""
-    from hykey_lit.metrics.threads import cpu_pool, map_on_cpu_threads
+    from hykey_lit.metrics.threads import cpu_pool
 
     k = np.array([[300.0, 0, 128.0], [0, 300.0, 96.0], [0, 0, 1]])
     jobs = []
@@ -435,7 +435,7 @@ def test_pose_errors_on_cpu_threads_equal_the_sequential_ones() -> None:
         m2[:50] = rng.uniform(0, 256, (50, 2))
         jobs.append((m0, m2, k, k, r, t))
     sequential = [pair_pose_error(*job) for job in jobs]
-    assert map_on_cpu_threads(lambda job: pair_pose_error(*job), jobs) == sequential
+    assert list(cpu_pool().map(lambda job: pair_pose_error(*job), jobs)) == sequential
     reversed_order = [f.result() for f in [cpu_pool().submit(pair_pose_error, *job) for job in reversed(jobs)]]
     assert reversed_order[::-1] == sequential
     assert len(set(sequential)) == len(sequential)  # twelve different pairs, not one answer

@@ -100,10 +100,10 @@ class PendingPlanarPair:
     threads; ``result()`` waits for them and returns what ``planar_pair_metrics`` returns."""
 
     def __init__(self, out: dict[str, np.ndarray], thresholds: Sequence[float], repeated: Future[Tensor] | None,
-                 covisible: float, estimates: dict[int, Future[np.ndarray | None]], true_corners: np.ndarray,
-                 size: tuple[int, int]) -> None:
+                 covisible: float, estimates: dict[int, Future[np.ndarray | None]], corners: np.ndarray,
+                 true_corners: np.ndarray) -> None:
         self._out, self._thresholds, self._repeated, self._covisible = out, thresholds, repeated, covisible
-        self._estimates, self._true, self._size = estimates, true_corners, size
+        self._estimates, self._corners, self._true = estimates, corners, true_corners
 
     def result(self) -> dict[str, np.ndarray]:
         out = self._out
@@ -113,8 +113,8 @@ class PendingPlanarPair:
             self._repeated = None
         if not self._estimates:
             return out
-        corners = image_corners(*self._size)
-        errors = {t: None if (est := f.result()) is None else np.linalg.norm(_apply(est, corners) - self._true, axis=1)
+        errors = {t: None if (est := f.result()) is None else np.linalg.norm(_apply(est, self._corners) - self._true,
+                                                                               axis=1)
                   for t, f in self._estimates.items()}
         self._estimates = {}
         for k, t in enumerate(self._thresholds):
@@ -166,11 +166,11 @@ def submit_planar_pair(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, h
         out["ms"] = inliers / max(n_cov, 1)
         out["mma"] = inliers / len(matches)
         src, dst = kp0[matches[:, 0]][inb].cpu().numpy(), m1[inb].cpu().numpy()
-        if len(src) >= 4:  # on the CPU threads while the repeatability is computed here
+        if len(src) >= 4:  # on the CPU threads; the caller goes on meanwhile
             whole_px = sorted({int(t) for t in thresholds} | {CORNER_RANSAC_PX})
             estimates = {t: cpu_pool().submit(_ransac_homography, src, dst, t) for t in whole_px}
-    true_corners = _apply(h01.cpu().numpy(), image_corners(h, w))
-    return PendingPlanarPair(out, thresholds, repeated, n_cov, estimates, true_corners, size)
+    corners = image_corners(h, w)
+    return PendingPlanarPair(out, thresholds, repeated, n_cov, estimates, corners, _apply(h01.cpu().numpy(), corners))
 
 
 def _done(value: Tensor) -> Future[Tensor]:

@@ -8,12 +8,7 @@ from __future__ import annotations
 
 import functools
 import os
-from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
-from typing import TypeVar
-
-T = TypeVar("T")
-R = TypeVar("R")
 
 
 @functools.cache
@@ -21,11 +16,6 @@ def cpu_pool() -> ThreadPoolExecutor:
     """The process's pool: as many threads as the CPUs it may run on, at most 8."""
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return ThreadPoolExecutor(max_workers=max(1, min(cpus, 8)), thread_name_prefix="hykey-ransac")
-
-
-def map_on_cpu_threads(fn: Callable[[T], R], items: Iterable[T]) -> list[R]:
-    """``[fn(x) for x in items]``, computed on the pool, in the items' order."""
-    return list(cpu_pool().map(fn, items))
 
 
 if hasattr(os, "register_at_fork"):  # a forked child (a DataLoader worker) has none of the parent's threads
