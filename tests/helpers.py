@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -58,3 +59,93 @@ def write_dataset(root: Path, robotic: bool = True, n_scenes: int = 3, n_frames:
     write_split(root / "splits" / "val.yaml", names[-2:-1])
     write_split(root / "splits" / "test.yaml", names[-1:])
     return root
+
+
+# -- the HyKey release's checkpoint layout, written the way the reference's training writes it ----------------
+SCHEDULER_SOURCE = '''
+class WarmupConstantSchedule:
+    def __init__(self, optimizer, warmup_steps):
+        self.optimizer, self.warmup_steps = optimizer, warmup_steps
+'''
+
+
+def released_state_dict(network: Any) -> dict[str, Any]:
+    """A HyKeyNet's weights under the release's module names, spelled out layer by layer as the release's
+    checkpoint lists them (written here independently of ``hykey_lit.checkpoints``)."""
+    from collections import OrderedDict
+
+    own = network.state_dict()
+    out: OrderedDict[str, Any] = OrderedDict()
+    bn = ("weight", "bias", "running_mean", "running_var", "num_batches_tracked")
+    for stage in range(3):
+        for unit in range(len(network.stages[stage].units)):
+            ours = f"stages.{stage}.units.{unit}"
+            theirs = f"encoder_blocks.{stage}.blocks.{unit}.conv"
+            for p in ("weight", "bias"):
+                out[f"{theirs}.0.{p}"] = own[f"{ours}.conv.{p}"].clone()
+            for p in bn:
+                out[f"{theirs}.1.{p}"] = own[f"{ours}.bn.{p}"].clone()
+    for p in ("weight", "bias"):
+        out[f"conv_head.0.{p}"] = own[f"head_conv.{p}"].clone()
+    for p in bn:
+        out[f"conv_head.1.{p}"] = own[f"head_bn.{p}"].clone()
+    for p in ("weight", "bias"):
+        out[f"conv_head.3.{p}"] = own[f"out_conv.{p}"].clone()
+    return out
+
+
+def write_released_checkpoint(path: Path, network: Any, epoch: int = 12, top_k: int = 400) -> Path:
+    """``torch.save`` of a checkpoint in the release's layout: its keys, its hyper_parameters (the widths as
+    c1 c2 c3 dim) and a pickled ``functools.partial`` of ``models.utils.scheduler.WarmupConstantSchedule``
+    from a throw-away module that is removed again, so that the file cannot be loaded by plain unpickling."""
+    import functools
+    import importlib
+    import sys
+    import tempfile
+
+    import torch
+
+    with tempfile.TemporaryDirectory() as tmp:
+        package = Path(tmp) / "models" / "utils"
+        package.mkdir(parents=True)
+        (Path(tmp) / "models" / "__init__.py").write_text("")
+        (package / "__init__.py").write_text("")
+        (package / "scheduler.py").write_text(SCHEDULER_SOURCE)
+        sys.path.insert(0, tmp)
+        try:
+            scheduler = importlib.import_module("models.utils.scheduler")
+            c1, c2, c3 = (network.stages[i].units[0].conv.out_channels for i in range(3))
+            hparams = {"input_channels": 16, "learning_rate": 0.0003, "debug_dir": "debug",
+                       "use_identity_homography": False, "im_size": 512, "c1": c1, "c2": c2, "c3": c3,
+                       "dim": network.dim, "radius": 2, "top_k": top_k, "scores_th": 0, "n_limit": 5000,
+                       "scores_th_eval": 0.2, "n_limit_eval": 5000, "w_pk": 0.5, "w_rp": 1.0, "w_sp": 1.0,
+                       "w_ds": 5.0, "w_epi": 0.1, "num_blocks": len(network.stages[0].units), "train_gt_th": 5,
+                       "eval_gt_th": 3, "sc_th": 0.1, "temp_det": 0.1, "temp_des": 0.1, "temp_rel": 0.1, "norm": 1,
+                       "debug_losses": False, "train_sparse": True,
+                       "lr_scheduler": functools.partial(scheduler.WarmupConstantSchedule, warmup_steps=500),
+                       "enable_planar": True, "enable_nonplanar": True, "np_min_sim": 0.1, "np_ratio": 1.2,
+                       "np_sampson_px": 5.0, "mask_min_avg": 0.01, "mask_max_avg": 0.95, "use_max_pooling": True,
+                       "enable_nonplanar_after_epoch": 0}
+            ckpt = {"epoch": epoch, "global_step": 1667 * epoch, "pytorch-lightning_version": "2.4.0",
+                    "state_dict": released_state_dict(network), "hyper_parameters": hparams,
+                    "hparams_name": "kwargs", "loops": {}}
+            path.parent.mkdir(parents=True, exist_ok=True)
+            torch.save(ckpt, path)
+        finally:
+            sys.path.remove(tmp)
+            for name in ("models.utils.scheduler", "models.utils", "models"):
+                sys.modules.pop(name, None)
+    return path
+
+
+def write_released_folder(folder: Path, network: Any, monitors: tuple[float, ...] = (0.41, 0.63, 0.57)) -> Path:
+    """``checkpoints/hykey/`` as the release ships it: the model YAML and one checkpoint per monitor value,
+    in the nested folders that the ``val/metrics/mean`` monitor's slashes make; returns the best file."""
+    import yaml
+
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "train_hykey.yaml").write_text(yaml.safe_dump({"model": {"model_name": "hykey", "input_channels": 16,
+                                                                       "dim": network.dim, "top_k": 400}}))
+    files = [write_released_checkpoint(folder / f"hykey-epoch={i:03d}-val" / "metrics" / f"mean={m:.4f}.ckpt",
+                                       network, epoch=i) for i, m in enumerate(monitors)]
+    return files[max(range(len(monitors)), key=monitors.__getitem__)]

@@ -10,7 +10,8 @@ import os
 # exist before hykey_lit is imported, set it in the environment instead. See docs/decisions.md.
 os.environ.setdefault("THP_MEM_ALLOC_ENABLE", "1")
 
-from .models import HyKeyNet  # noqa: E402 - after the allocator setting above
+from .detector import Detector, load_detector  # noqa: E402 - after the allocator setting above
+from .models import HyKeyNet  # noqa: E402
 
-__all__ = ["HyKeyNet"]
+__all__ = ["Detector", "HyKeyNet", "load_detector"]
 __version__ = "0.1.0"

@@ -16,33 +16,34 @@ from ..viz import pseudo_rgb
 
 
 class LearnedDetector:
-    """A checkpoint of ``python -m hykey_lit.fit``; MNN matching of unit descriptors."""
+    """A checkpoint file or folder of ``python -m hykey_lit.fit`` or of the HyKey release; MNN matching of unit
+    descriptors."""
 
     def __init__(self, checkpoint: str | Path, top_k: int = 1024, device: str = "cpu") -> None:
-        from ..training import HyKeyLitModule
+        from ..detector import Detector
 
-        self.path = Path(checkpoint)
-        from ..training import read_checkpoint
-        from ..training.module import checkpoint_band_stats
-
-        self.network = HyKeyLitModule.from_checkpoint(str(self.path), map_location=device).network.eval().to(device)
-        # the normalisation the network was trained with (None: a checkpoint older than that record)
-        saved = checkpoint_band_stats(read_checkpoint(self.path))
-        self.band_stats, self.radiometric = saved if saved is not None else (None, False)
+        self.detector = Detector(checkpoint, device=device, top_k=top_k)
+        self.network, self.path, self.layout = self.detector.network, self.detector.path, self.detector.layout
+        # the normalisation the network was trained with (None: the file does not say, e.g. a released one)
+        self.band_stats = self.detector.band_stats if self.detector.stats_from_checkpoint else None
+        self.radiometric = self.detector.radiometric
         self.top_k, self.device = top_k, device
-        # run name and checkpoint name: two checkpoints of one run are told apart in a comparison
+        self.bf16 = False  # bf16 autocast of the network on a GPU (``evaluate --protocol reference``)
+        # a folder's name; else the run and checkpoint names: two checkpoints of one run are told apart
+        given = Path(checkpoint)
         run = self.path.parent.parent.name if self.path.parent.name == "checkpoints" else None
-        self.name = f"{run}-{self.path.stem}" if run else self.path.stem
+        self.name = given.name if given.is_dir() else f"{run}-{self.path.stem}" if run else self.path.stem
 
     def identity(self) -> dict[str, Any]:
         digest = hashlib.sha1(self.path.read_bytes()).hexdigest()[:16]
-        return {"kind": "checkpoint", "sha1": digest, "top_k": self.top_k}
+        return {"kind": "checkpoint", "sha1": digest, "top_k": self.top_k, **({"bf16": True} if self.bf16 else {})}
 
     @torch.inference_mode()
     def detect(self, cubes: list[torch.Tensor]) -> list[dict[str, np.ndarray]]:
-        found = self.network.detect(torch.stack(cubes).to(self.device), self.top_k)
-        return [{"keypoints": f["keypoints"].double().cpu().numpy(),
-                 "descriptors": f["descriptors"].float().cpu().numpy()} for f in found]
+        device_type = torch.device(self.device).type
+        with torch.autocast(device_type, dtype=torch.bfloat16, enabled=self.bf16 and device_type == "cuda"):
+            found = self.detector.detect(torch.stack(cubes))
+        return [{"keypoints": f["keypoints"].astype(np.float64), "descriptors": f["descriptors"]} for f in found]
 
     def match(self, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
         return mutual_nearest_matches(torch.from_numpy(d0), torch.from_numpy(d1)).numpy()

@@ -1,5 +1,6 @@
 """The LightningModule and its figures."""
 
-from .module import CheckpointError, HyKeyLitModule, build_network, network_spec, read_checkpoint
+from ..checkpoints import CheckpointError, build_network, network_spec, read_checkpoint
+from .module import HyKeyLitModule
 
 __all__ = ["CheckpointError", "HyKeyLitModule", "build_network", "network_spec", "read_checkpoint"]

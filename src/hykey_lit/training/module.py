@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import importlib
 import inspect
 import random
 import time
@@ -17,56 +16,20 @@ import torch
 from torch import Tensor, nn
 
 from .. import config_checks as checks
+from ..checkpoints import (
+    CheckpointError,
+    build_network,
+    find_checkpoint,
+    network_spec,
+    network_weights,
+    read_checkpoint,
+)
 from ..geometry import mutual_nearest_matches
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
 from ..metrics import PlanarMetrics, PoseMetrics, pair_pose_error, submit_planar_pair
 from ..metrics.threads import cpu_pool
 from ..models import HyKeyNet
 from ..models.spectral_input import SpectralInput, input_channels
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be used; the message names the file and what is wrong."""
-
-
-def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
-                    need_network: bool = True) -> dict[str, Any]:
-    """``torch.load`` of a checkpoint with one clear error for a missing, truncated or foreign file."""
-    p = Path(path)
-    if not p.is_file():
-        raise CheckpointError(f"{p}: no such checkpoint file")
-    try:
-        ckpt = torch.load(p, map_location=map_location, weights_only=False)
-    except Exception as err:  # truncated zip, pickle of something else, a text file...: all unusable here
-        first = str(err).strip().splitlines()[0] if str(err).strip() else ""
-        raise CheckpointError(f"{p}: not a readable PyTorch checkpoint (truncated, or another format): "
-                              f"{type(err).__name__}: {first[:200]}") from err
-    if need_network and (not isinstance(ckpt, dict) or "state_dict" not in ckpt
-                         or "network_spec" not in (ckpt.get("hyper_parameters") or {})):
-        raise CheckpointError(f"{p}: not a checkpoint of python -m hykey_lit.fit (it has no state_dict and "
-                              "hyper_parameters.network_spec)")
-    return ckpt
-
-
-def checkpoint_band_stats(checkpoint: dict[str, Any]) -> tuple[Any, bool] | None:
-    """(BandStats, radiometric) the checkpoint's network was trained with, or None (older checkpoints)."""
-    from ..data import BandStats
-
-    saved = checkpoint.get("band_stats")
-    if not saved:
-        return None
-    return BandStats(saved["lo"].double().numpy(), saved["hi"].double().numpy()), bool(saved["radiometric"])
-
-
-def network_spec(network: nn.Module) -> dict[str, Any]:
-    """class_path + init_args of a network, stored in checkpoints so that they rebuild it."""
-    cls = type(network)
-    return {"class_path": f"{cls.__module__}.{cls.__qualname__}", "init_args": dict(getattr(network, "init_args", {}))}
-
-
-def build_network(spec: dict[str, Any]) -> nn.Module:
-    module, _, name = spec["class_path"].rpartition(".")
-    return getattr(importlib.import_module(module), name)(**spec.get("init_args", {}))
 
 
 def _split(outputs: dict[str, Any], sizes: list[int]) -> list[dict[str, Any]]:
@@ -186,6 +149,10 @@ class HyKeyLitModule(L.LightningModule):
     def from_checkpoint(cls, path: str, map_location: str | torch.device = "cpu") -> HyKeyLitModule:
         """Rebuild the module (and its network) from a checkpoint of ``fit``."""
         ckpt = read_checkpoint(path, map_location)
+        if "network_spec" not in (ckpt.get("hyper_parameters") or {}):
+            raise CheckpointError(f"{path}: a released HyKey checkpoint holds weights only (no optimizer, loop or "
+                                  "config of this project) and cannot be resumed: start from its weights with "
+                                  "--model.init_from")
         hp = dict(ckpt["hyper_parameters"])
         network = build_network(hp.pop("network_spec"))
         accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "network", "init_from", "compile"}
@@ -199,18 +166,28 @@ class HyKeyLitModule(L.LightningModule):
         return module
 
     def load_network_weights(self, path: str) -> None:
-        """Copy the shape-matching network weights of a checkpoint (missing/extra keys are reported)."""
-        ckpt = read_checkpoint(path, need_network=False)
+        """Copy the name- and shape-matching network weights of a checkpoint file or folder, of fit's or the
+        released layout (the two-stage recipe, fine-tuning). A checkpoint of which no tensor fits is an error:
+        training on from fresh weights is never what ``init_from`` meant."""
+        file = find_checkpoint(path)
+        ckpt = read_checkpoint(file, need_network=False)
         if not isinstance(ckpt, dict):
-            raise CheckpointError(f"{path}: a checkpoint or a state dict was expected, got a {type(ckpt).__name__}")
-        state = {k.removeprefix("network."): v for k, v in ckpt.get("state_dict", ckpt).items()
-                 if k.startswith("network.") or "state_dict" not in ckpt}
+            raise CheckpointError(f"{file}: a checkpoint or a state dict was expected, got a {type(ckpt).__name__}")
+        state = network_weights(ckpt)
         own = self.network.state_dict()
         matching = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+        # batch-norm step counters fit any width: a checkpoint that gives nothing else gives a fresh network
+        if not any(not k.endswith("num_batches_tracked") for k in matching):
+            shaped = next((f"{k} is {tuple(v.shape)}, here {tuple(own[k].shape)}" for k, v in state.items()
+                           if k in own and own[k].shape != v.shape), None)
+            total = len(ckpt.get("state_dict", ckpt))
+            why = f"first size mismatch: {shaped}" if shaped else f"none of its {total} names is this network's"
+            raise CheckpointError(f"{file}: model.init_from matches no tensor of this network ({why}); check "
+                                  "the network's widths (model.network.init_args)")
         self.network.load_state_dict(matching, strict=False)
         skipped = len(own) - len(matching)
         kept = f", kept {skipped} as initialised" if skipped else ""
-        print(f"init_from {path}: loaded {len(matching)} tensors{kept}")
+        print(f"init_from {file}: loaded {len(matching)} tensors{kept}")
 
     # -- exact resume ------------------------------------------------------------------------------------------
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:

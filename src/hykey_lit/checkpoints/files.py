@@ -1,0 +1,175 @@
+"""Checkpoint files: reading one safely, choosing one in a folder, rebuilding its network.
+
+Two layouts are read: ``python -m hykey_lit.fit``'s (``state_dict`` under ``network.``, the network's class and
+arguments in ``hyper_parameters.network_spec``) and the released HyKey checkpoints' (``reference.py``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import pickle
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import torch
+from torch import nn
+
+from .pickle_guard import RefusedGlobal, contains_stand_ins, guarded_load
+from .reference import is_reference_state, network_args, reference_to_hykey
+
+Layout = Literal["hykey_lit", "reference"]
+# the release's monitor in a file name: ``.../mean=0.6123.ckpt``; fit's: ``epoch003-score0.6851.ckpt``
+_MONITOR_IN_NAME = (re.compile(r"mean=(-?\d+(?:\.\d+)?)\.ckpt$"), re.compile(r"score(-?\d+(?:\.\d+)?)\.ckpt$"))
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used; the message names the file and what is wrong."""
+
+
+def find_checkpoint(path: str | Path) -> Path:
+    """``path`` itself if it is a file; in a folder (searched recursively: the release's monitor
+    ``val/metrics/mean`` makes nested folders), the file whose name holds the best monitor value
+    (``mean=<max>.ckpt``, else fit's ``score<max>.ckpt``), else the newest ``.ckpt``."""
+    p = Path(path)
+    if p.is_file():
+        return p
+    if not p.exists():
+        raise CheckpointError(f"{p}: no such checkpoint file or folder")
+    if not p.is_dir():
+        raise CheckpointError(f"{p}: not a regular file or a folder")
+    try:
+        found = sorted(f for f in p.rglob("*.ckpt") if f.is_file())
+    except OSError as err:
+        raise CheckpointError(f"{p}: cannot search the folder ({err.strerror or err})") from err
+    if not found:
+        raise CheckpointError(f"{p}: no .ckpt file in the folder or below it")
+    for pattern in _MONITOR_IN_NAME:
+        scored = [(float(m.group(1)), f.stat().st_mtime, f) for f in found if (m := pattern.search(f.name))]
+        if scored:
+            return max(scored)[2]
+    return max(found, key=lambda f: (f.stat().st_mtime, str(f)))
+
+
+def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
+                    need_network: bool = True) -> dict[str, Any]:
+    """Load a checkpoint file without running pickled code: ``torch.load(weights_only=True)``, and for a file
+    that names objects outside it (the released checkpoints' scheduler) the guarded unpickler, which stands in
+    for unknown objects and refuses names that could run code. One ``CheckpointError`` for every failure.
+
+    With ``need_network``, the file must be a checkpoint that ``load_network`` can rebuild (either layout)."""
+    p = Path(path)
+    if not p.is_file():
+        raise CheckpointError(f"{p}: no such checkpoint file")
+    try:
+        ckpt = torch.load(p, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError:  # names a global outside torch's weights-only list
+        try:
+            ckpt = guarded_load(p, map_location)
+        except RefusedGlobal as err:
+            raise CheckpointError(f"{p}: {err}") from None
+        except Exception as err:
+            raise _unreadable(p, err) from err
+    except Exception as err:  # truncated zip, a text file, ...: all unusable here
+        raise _unreadable(p, err) from err
+    if need_network:
+        if not isinstance(ckpt, dict) or not isinstance(ckpt.get("state_dict"), dict):
+            raise CheckpointError(f"{p}: not a checkpoint of python -m hykey_lit.fit nor a released HyKey "
+                                  "checkpoint (it has no state_dict)")
+        state = ckpt["state_dict"]
+        if not is_reference_state(state) and "network_spec" not in (ckpt.get("hyper_parameters") or {}):
+            raise CheckpointError(f"{p}: not a checkpoint of python -m hykey_lit.fit (no "
+                                  "hyper_parameters.network_spec) nor a released HyKey checkpoint (no "
+                                  "encoder_blocks.* weights)")
+        bad = contains_stand_ins(list(state.values()))
+        if bad:
+            raise CheckpointError(f"{p}: its state_dict holds objects that are not tensors ({bad[0]})")
+    return ckpt
+
+
+def _unreadable(path: Path, err: Exception) -> CheckpointError:
+    first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+    return CheckpointError(f"{path}: not a readable PyTorch checkpoint (truncated, or another format): "
+                           f"{type(err).__name__}: {first[:200]}")
+
+
+def checkpoint_layout(ckpt: dict[str, Any]) -> Layout:
+    return "reference" if is_reference_state(ckpt.get("state_dict", ckpt)) else "hykey_lit"
+
+
+def network_spec(network: nn.Module) -> dict[str, Any]:
+    """class_path + init_args of a network, stored in checkpoints so that they rebuild it."""
+    cls = type(network)
+    return {"class_path": f"{cls.__module__}.{cls.__qualname__}", "init_args": dict(getattr(network, "init_args", {}))}
+
+
+def build_network(spec: dict[str, Any]) -> nn.Module:
+    module, _, name = spec["class_path"].rpartition(".")
+    return getattr(importlib.import_module(module), name)(**spec.get("init_args", {}))
+
+
+def network_weights(ckpt: dict[str, Any]) -> dict[str, torch.Tensor]:
+    """The network's weights under this project's names, from either layout (or a bare state dict)."""
+    state = ckpt.get("state_dict", ckpt) if isinstance(ckpt, dict) else {}
+    if is_reference_state(state):
+        return reference_to_hykey(state)[0]
+    if "state_dict" in ckpt:
+        return {k.removeprefix("network."): v for k, v in state.items() if k.startswith("network.")}
+    return dict(state)
+
+
+def checkpoint_band_stats(checkpoint: dict[str, Any]) -> tuple[Any, bool] | None:
+    """(BandStats, radiometric) the checkpoint's network was trained with, or None (a released checkpoint,
+    or one older than that record)."""
+    from ..data import BandStats
+
+    saved = checkpoint.get("band_stats")
+    if not saved:
+        return None
+    return BandStats(saved["lo"].double().numpy(), saved["hi"].double().numpy()), bool(saved["radiometric"])
+
+
+@dataclass
+class LoadedNetwork:
+    """A network rebuilt from a checkpoint, with what it was trained on where the file says."""
+
+    network: nn.Module
+    path: Path
+    layout: Layout
+    band_stats: Any | None  # BandStats, or None: the file does not say
+    radiometric: bool
+    hyper_parameters: dict[str, Any]
+
+
+def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> LoadedNetwork:
+    """Rebuild the network of a checkpoint file or folder (``find_checkpoint``), of either layout."""
+    from ..models import HyKeyNet
+    from ..models.spectral_input import SpectralInput
+
+    file = find_checkpoint(path)
+    ckpt = read_checkpoint(file, map_location)
+    layout = checkpoint_layout(ckpt)
+    hparams = {k: v for k, v in (ckpt.get("hyper_parameters") or {}).items()}
+    weights = network_weights(ckpt)
+    if layout == "reference":
+        unknown = reference_to_hykey(ckpt["state_dict"])[1]
+        if unknown:
+            raise CheckpointError(f"{file}: {len(unknown)} weights of no HyKey layer (first: {unknown[0]})")
+        try:
+            network: nn.Module = HyKeyNet(**network_args(weights, hparams, file))
+        except KeyError as err:
+            raise CheckpointError(f"{file}: a released-layout checkpoint without the weight {err}") from None
+    else:
+        network = build_network(hparams["network_spec"])
+        if hparams.get("input", "hsi") != "hsi":
+            network.set_input_view(SpectralInput(hparams["input"]))
+    try:
+        network.load_state_dict(weights)
+    except RuntimeError as err:
+        lines = [line.strip() for line in str(err).splitlines()[1:] if line.strip()]
+        raise CheckpointError(f"{file}: its weights do not fit the network it names ({len(lines)} problems, "
+                              f"first: {lines[0][:200] if lines else err})") from err
+    saved = checkpoint_band_stats(ckpt)
+    stats, radiometric = saved if saved is not None else (None, False)
+    return LoadedNetwork(network.eval(), file, layout, stats, radiometric, hparams)

@@ -1,0 +1,76 @@
+"""One call from a checkpoint to keypoints, for users' own code::
+
+    from hykey_lit import load_detector
+    from hykey_lit.data import open_scene
+
+    detector = load_detector("runs/demo/checkpoints/last.ckpt")  # or a released checkpoints/hykey/ folder
+    found = detector.detect(open_scene("DIR/K4_lap_close_acquisition_...").raw_cube(0), raw=True)
+    found["keypoints"], found["scores"], found["descriptors"]  # (N, 2) px (x, y), (N,), (N, D) unit rows
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from .checkpoints import load_network
+
+
+class Detector:
+    """A trained network ready to detect: eval mode, on ``device``, with the band stats it was trained on.
+
+    Attributes:
+        network: the rebuilt network (``HyKeyNet`` or a baseline), in eval mode.
+        path: the checkpoint file it came from (a folder is resolved to one file).
+        layout: ``"hykey_lit"`` or ``"reference"`` (a released HyKey checkpoint).
+        band_stats: the per-band normalisation of raw counts (the checkpoint's, else the camera's).
+        top_k: keypoints per image by default.
+    """
+
+    def __init__(self, path: str | Path, device: str | torch.device = "cpu", top_k: int = 1024) -> None:
+        from .data.normalisation import load_band_stats
+
+        loaded = load_network(path, map_location=device)
+        self.network = loaded.network.to(device)
+        self.path, self.layout, self.device, self.top_k = loaded.path, loaded.layout, torch.device(device), top_k
+        self.stats_from_checkpoint = loaded.band_stats is not None
+        self.radiometric = loaded.radiometric
+        self.band_stats = loaded.band_stats if loaded.band_stats is not None else load_band_stats(None, False)
+        self.hyper_parameters = loaded.hyper_parameters
+
+    def normalise(self, counts: Tensor | np.ndarray) -> Tensor:
+        """Raw demosaiced counts (C, H, W) or (B, C, H, W) -> the network's [0, 1] input (the band stats)."""
+        return self.band_stats.normalise(torch.as_tensor(counts, dtype=torch.float32))
+
+    @torch.inference_mode()
+    def detect(self, cube: Tensor | np.ndarray, *, raw: bool = False,
+               top_k: int | None = None) -> dict[str, np.ndarray] | list[dict[str, np.ndarray]]:
+        """Keypoints of one cube (C, H, W) or a batch (B, C, H, W).
+
+        Args:
+            cube: normalised to [0, 1] as ``Scene.cube`` returns it, or raw counts with ``raw=True``
+                (``Scene.raw_cube``), normalised here with the detector's band stats.
+            top_k: keypoints per image (default ``self.top_k``).
+
+        Returns:
+            For each image ``keypoints`` (N, 2) float32 pixels (x, y), ``scores`` (N,), ``descriptors`` (N, D)
+            float32 unit rows; a dict for one cube, a list for a batch.
+        """
+        x = self.normalise(cube) if raw else torch.as_tensor(cube, dtype=torch.float32)
+        single = x.dim() == 3
+        found = self.network.detect((x[None] if single else x).to(self.device), top_k or self.top_k)
+        out = [{k: f[k].float().cpu().numpy() for k in ("keypoints", "scores", "descriptors")} for f in found]
+        return out[0] if single else out
+
+    def __repr__(self) -> str:
+        return f"Detector({str(self.path)!r}, layout={self.layout!r}, top_k={self.top_k})"
+
+
+def load_detector(path: str | Path, device: str | torch.device = "cpu", top_k: int = 1024, **_: Any) -> Detector:
+    """A ready detector from a checkpoint file or folder: fit's checkpoints and the released HyKey ones alike
+    (read without the reference code and without running pickled code)."""
+    return Detector(path, device=device, top_k=top_k)
