@@ -149,3 +149,51 @@ def write_released_folder(folder: Path, network: Any, monitors: tuple[float, ...
     files = [write_released_checkpoint(folder / f"hykey-epoch={i:03d}-val" / "metrics" / f"mean={m:.4f}.ckpt",
                                        network, epoch=i) for i, m in enumerate(monitors)]
     return files[max(range(len(monitors)), key=monitors.__getitem__)]
+
+
+# -- a simulated HyKey release: the dataset root as downloaded, with its configs and checkpoints --------------
+RELEASE_TEST = "K4_lap_close_acquisition_2024-08-28_22-43-23"
+RELEASE_VAL = "K2_lap_close_acquisition_2024-08-28_21-26-46"
+RELEASE_TRAIN = "K1_surg_far_acquisition_2024-08-28_21-02-11"
+
+
+def write_release(root: Path, network: Any, test_frames: int = 27) -> dict[str, Path]:
+    """The release's root at the camera's size: 1088 x 2048 10-bit mosaics, 2048 x 2448 8-bit RGB Bayer frames,
+    every calibration file, a ChArUco capture folder the loaders skip, ``configs/test_set.yaml`` /
+    ``validation_set.yaml`` (``spectral: acquisition_folders``), ``configs/band_stats.npz`` and
+    ``checkpoints/hykey/`` with ``network`` in the release's checkpoint layout. Frames are smooth random cubes
+    (no rendering: seconds, not hours)."""
+    import shutil
+    from importlib import resources
+
+    import yaml
+
+    from hykey_lit.data.rgb import bayer_mosaic
+    from hykey_lit.synth.rgb_camera import calibrations, make_rig
+
+    h, w = 272, 512
+    k = np.array([[366.0, 0, (w - 1) / 2], [0, 366.0, (h - 1) / 2], [0, 0, 1]])
+    rig = make_rig(k, (h, w), rgb_size=(2048, 2448))
+    hsi, rgb, stereo = calibrations(rig, (h, w))
+    write_calibration_folder(root, hsi, rgb=rgb, stereo=stereo, rgb_to_hsi=rig.registration)
+    rng = np.random.default_rng(5)
+    for index, (name, frames) in enumerate(((RELEASE_TRAIN, 2), (RELEASE_VAL, 2), (RELEASE_TEST, test_frames))):
+        writer = SceneWriter(root / name, hand_eye=rig.hand_eye)
+        for i in range(frames):
+            angle = 0.02 * i
+            pose = look_at_pose(np.array([0.1 * np.sin(angle), 0.01 * index, -0.12 * np.cos(angle)]), np.zeros(3))
+            colour = (smooth_cube(rng, 64, 77, lo=0, hi=255)[:3].transpose(1, 2, 0)).astype(np.uint8)
+            big = np.ascontiguousarray(np.repeat(np.repeat(colour, 32, 0), 32, 1)[:2048, :2448])
+            writer.add_frame(i, cube_to_raw_mosaic(smooth_cube(rng, h, w)), exposure_us=4000, pose=pose,
+                             rgb=bayer_mosaic(big), rgb_pose=rig.rgb_pose(pose))
+        writer.finish(white=np.full((4 * h, 4 * w), 900, np.uint16), dark=np.full((4 * h, 4 * w), 8, np.uint16),
+                      reference_exposure_us=4000)
+    (root / "HE_calib_37_37_5_3_DICT_4X4_1000_acquisition_2024-08-28_20-00-00" / "HSI").mkdir(parents=True)
+    configs = root / "configs"
+    configs.mkdir()
+    (configs / "test_set.yaml").write_text(yaml.safe_dump({"spectral": {"acquisition_folders": [RELEASE_TEST]}}))
+    (configs / "validation_set.yaml").write_text(yaml.safe_dump({"spectral": {"acquisition_folders": [RELEASE_VAL]}}))
+    with resources.as_file(resources.files("hykey_lit.resources").joinpath("band_stats.npz")) as stats:
+        shutil.copy(stats, configs / "band_stats.npz")
+    best = write_released_folder(root / "checkpoints" / "hykey", network)
+    return {"root": root, "checkpoints": root / "checkpoints" / "hykey", "best": best}

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 import torch
@@ -58,17 +57,17 @@ def test_each_input_builds_its_network_and_keeps_the_cubes_mask(kind: str) -> No
 
 
 def test_pseudo_rgb_view_follows_the_generators_cie_rendering(tiny_data: dict) -> None:
-    """The rgb view of the cube against the generator's pseudo-RGB (CIE 1931 from the true spectra): the same
-    image up to exposure, channel by channel (measured on these frames: r = 0.87-0.96 / 0.96-0.97 / 0.94-0.95; the
-    unregularised band-to-XYZ map gave r = 0.0 for red: its +-50 coefficients amplify the sensor noise)."""
+    """The rgb view of the cube against the generator's RGB camera (CIE 1931 from the true spectra, through the
+    second camera, registered to the cube): the same image up to exposure, channel by channel (measured on these
+    frames: r = 0.88-0.96 / 0.91-0.95 / 0.89-0.94; the unregularised band-to-XYZ map gave r = 0.0 for red: its
+    +-50 coefficients amplify the sensor noise)."""
     scene_dir = sorted(Path(tiny_data["robotic"]).glob("K1_*"))[0]
     scene = open_scene(scene_dir)
     view = SpectralInput("rgb", scene.band_stats.lo, scene.band_stats.hi)
     for i in (0, 5):
         rgb = view(scene.cube(i)[None])[0].numpy()
-        truth = cv2.cvtColor(cv2.imread(str(scene_dir / "pseudo_rgb" / f"{scene.frame_ids[i]:08d}.png")),
-                             cv2.COLOR_BGR2RGB).astype(np.float64) / 255
-        seen = scene.depth(i) > 0
+        truth = scene.rgb(i).numpy().transpose(1, 2, 0).astype(np.float64)
+        seen = (scene.depth(i) > 0) & (truth.max(axis=2) > 0)  # inside the registered RGB frame
         for c, least in enumerate((0.8, 0.9, 0.85)):
             r = np.corrcoef(rgb[c][seen], truth[..., c][seen])[0, 1]
             assert r > least, (i, c, r)

@@ -3,6 +3,7 @@
     python -m hykey_lit.evaluate --detector runs/demo/checkpoints/last.ckpt --data DIR --split test
     python -m hykey_lit.evaluate --detector sift --data DIR
     python -m hykey_lit.evaluate --compare runs/demo/checkpoints/last.ckpt sift orb --data DIR
+    python -m hykey_lit.evaluate --detector RELEASE/checkpoints/hykey --data RELEASE --protocol reference
 
 Synthetic-homography pairs (paper warp preset, no photometric change, deterministic) give Rep / MS / MMA /
 MHA at 1, 3, 5, 10, 20 px and their AUC; real pairs (frame step ``--step``) give relative pose mAA@5/10/20
@@ -23,6 +24,7 @@ from .config_checks import positive_int
 from .data import SceneError
 from .evaluation import EvalConfig, evaluate, make_detector
 from .evaluation.compare import PerPair, difference, interval, per_pair
+from .evaluation.protocols import PROTOCOLS, resolve_protocol
 from .metrics.intervals import significant_leads
 from .training import CheckpointError
 
@@ -93,8 +95,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--data", required=True, help="a dataset root (or a folder with robotic/ and invivo/)")
     parser.add_argument("--split", default="test")
     parser.add_argument("--out", default="runs/eval", help="output folder (one sub-folder per detector)")
-    parser.add_argument("--step", type=positive_int, default=25, help="frame step of real pairs")
-    parser.add_argument("--top-k", type=positive_int, default=1024, help="keypoint budget")
+    parser.add_argument("--protocol", choices=sorted(PROTOCOLS), default=None,
+                        help="paper (1,024 keypoints, step 25, every frame; the default on real data), reference "
+                             "(the released evaluator: 400 keypoints, first 500 frames per scene, step 25, "
+                             "larger-motion partner, whole counts, bf16 on a GPU), demo (step 6; the default on "
+                             "generated data)")
+    parser.add_argument("--step", type=positive_int, default=None, help="frame step of real pairs (overrides the "
+                                                                        "protocol's)")
+    parser.add_argument("--top-k", type=positive_int, default=None, help="keypoint budget (overrides the protocol's)")
     parser.add_argument("--max-frames", type=positive_int, default=None, help="at most this many pairs per source")
     parser.add_argument("--band-stats", default=None,
                         help="band stats file for the cubes (default: a checkpoint's own, the camera's for sift/orb)")
@@ -102,16 +110,28 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--overwrite", action="store_true", help="recompute cached predictions")
     parser.add_argument("--no-figures", action="store_true")
     args = parser.parse_args(argv)
-    config = EvalConfig(data=args.data, split=args.split, step=args.step, top_k=args.top_k,
-                        max_frames=args.max_frames, band_stats=args.band_stats)
+    try:
+        protocol = resolve_protocol(args.protocol, args.data, top_k=args.top_k, step=args.step)
+    except SceneError as err:
+        raise SystemExit(f"error: {err}") from None
+    config = EvalConfig(data=args.data, split=args.split, step=protocol.step, top_k=protocol.top_k,
+                        max_frames=args.max_frames, band_stats=args.band_stats, protocol=protocol.name,
+                        frames_per_scene=protocol.frames_per_scene, partner_rule=protocol.partner_rule,
+                        whole_counts=protocol.whole_counts)
+    print(f"protocol {protocol.name}: {protocol.top_k} keypoints, real pairs {protocol.step} frames apart "
+          f"({protocol.partner_rule}), {protocol.frames_per_scene or 'all'} frames per scene"
+          f"{', whole counts' if protocol.whole_counts else ''}"
+          f"{', bf16 on a GPU' if protocol.bf16_autocast else ''}")
     specs = args.compare or [args.detector]
     table: dict[str, dict[str, float]] = {}
     everything = {}
     for spec in specs:
         try:
-            detector = make_detector(spec, args.top_k, args.device)
+            detector = make_detector(spec, protocol.top_k, args.device)
         except CheckpointError as err:
             raise SystemExit(f"error: {err}") from None
+        if hasattr(detector, "bf16"):
+            detector.bf16 = protocol.bf16_autocast
         name = detector.name if detector.name not in table else f"{detector.name}-{len(table)}"
         try:
             results = evaluate(detector, config, Path(args.out) / name, args.overwrite, not args.no_figures)

@@ -18,7 +18,10 @@ from .errors import SceneError
 from .normalisation import BandStats, load_band_stats
 from .samplers import MixedBatchSampler, ShardedBatchSampler, evenly_spaced
 from .scene import Scene, open_scene
-from .splits import read_splits
+from .splits import read_splits, split_file
+
+# the band stats the HyKey release ships beside its split files
+RELEASE_BAND_STATS = Path("configs") / "band_stats.npz"
 
 
 class HyKeyDataModule(L.LightningDataModule):
@@ -38,13 +41,17 @@ class HyKeyDataModule(L.LightningDataModule):
         augment_strength: photometric strength in training (validation and test use none).
         partner_stride, partner_max_offset: partner draw for I2 in training.
         eval_partner_offset: fixed partner offset in validation and test (paper evaluation: 25).
-        band_stats: band statistics file (default: the real camera's raw-count stats).
+        band_stats: band statistics file (default: a root's ``configs/band_stats.npz`` as the release ships it,
+            else the real camera's raw-count stats).
         radiometric: white/dark calibration to reflectance.
         num_workers: loader processes; pin_memory: None = when CUDA is available.
         seed: seeds warps, augmentations, partners and the batch draw.
         synthetic: with no roots given, use this built-in synthetic preset (``tiny``, ``demo``, ``paper``),
             generated once into ``cache_dir`` (default ``$HYKEY_LIT_CACHE`` or ``~/.cache/hykey_lit``).
         synthetic_seed: seed of the synthetic dataset.
+        whole_counts: demosaiced cubes cast back to integer counts, as the release's loader does.
+        eval_partner_rule: ``forward`` (``+eval_partner_offset``) or ``larger_motion`` (the release's
+            evaluator: of +- the offset, the side with the larger motion).
     """
 
     def __init__(
@@ -71,6 +78,8 @@ class HyKeyDataModule(L.LightningDataModule):
         synthetic: str | None = None,
         synthetic_seed: int = 0,
         cache_dir: str | None = None,
+        whole_counts: bool = False,
+        eval_partner_rule: str = "forward",
     ) -> None:
         super().__init__()
         self._synthetic_dir: Path | None = None
@@ -109,9 +118,16 @@ class HyKeyDataModule(L.LightningDataModule):
         print(f"generating the {self.hparams.synthetic!r} synthetic dataset into {self._synthetic_dir} (once)")
         generate(self._synthetic_dir, self.hparams.synthetic, self.hparams.synthetic_seed)  # marks it complete
 
+    def band_stats_file(self) -> Path | None:
+        """``band_stats``, else the release's ``<root>/configs/band_stats.npz`` where a root has one, else None
+        (the real camera's raw-count stats, packaged)."""
+        if self.hparams.band_stats is not None:
+            return Path(self.hparams.band_stats)
+        return next((f for root in self.roots.values() if (f := root / RELEASE_BAND_STATS).is_file()), None)
+
     def band_stats(self) -> BandStats:
-        """The per-band normalisation of every scene (``band_stats``, default the real camera's raw counts)."""
-        return load_band_stats(self.hparams.band_stats, self.hparams.radiometric)
+        """The per-band normalisation of every scene (``band_stats_file``)."""
+        return load_band_stats(self.band_stats_file(), self.hparams.radiometric)
 
     def scenes(self, source: str, split: str) -> list[Scene]:
         """Opened (validated) scenes of one source and split, cached."""
@@ -124,10 +140,10 @@ class HyKeyDataModule(L.LightningDataModule):
             kind = "robotic" if source == "robotic" else "invivo"
             missing = [n for n in names if not (root / n).is_dir()]
             if missing:
-                raise SceneError(root / self.hparams.splits_dir / f"{split}.yaml",
+                raise SceneError(split_file(root, split, self.hparams.splits_dir),
                                  f"lists scene {missing[0]} which is not in {root}")
             self._scenes[key] = [open_scene(root / n, band_stats=stats, radiometric=self.hparams.radiometric,
-                                            kind=kind) for n in names]
+                                            kind=kind, whole_counts=self.hparams.whole_counts) for n in names]
         return self._scenes[key]
 
     def dataset(self, source: str, split: str) -> PairDataset:
@@ -140,11 +156,11 @@ class HyKeyDataModule(L.LightningDataModule):
         }
         scenes = self.scenes(source, split)
         if not scenes:
-            raise SceneError(self.roots[source] / hp.splits_dir / f"{split}.yaml", "the split lists no scenes")
+            raise SceneError(split_file(self.roots[source], split, hp.splits_dir), "the split lists no scenes")
         if source == "robotic":
             kwargs.update(partner_stride=hp.partner_stride, partner_max_offset=hp.partner_max_offset)
             if not training:
-                kwargs["partner_offset"] = hp.eval_partner_offset
+                kwargs.update(partner_offset=hp.eval_partner_offset, partner_rule=hp.eval_partner_rule)
             return RoboticDataset(scenes, **kwargs)
         return InVivoDataset(scenes, **kwargs)
 

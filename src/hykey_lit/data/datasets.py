@@ -12,7 +12,7 @@ from torch.utils.data import Dataset
 
 from .errors import SceneError
 from .homography import WarpPreset, sample_homography, warp_images
-from .partner import choose_partner, fixed_partner
+from .partner import choose_partner, fixed_partner, larger_motion_partner
 from .photometric import photometric_augment
 from .randomness import STREAM_HOMOGRAPHY, STREAM_PARTNER, STREAM_PHOTOMETRIC, rng_for
 from .scene import Scene
@@ -35,6 +35,8 @@ class PairDataset(Dataset):
         seed: base seed; warps and augmentations depend on (seed, epoch, index).
         with_rgb: add the registered RGB frames ``rgb0``/``rgb1``/``rgb2`` (3, H, W) where the scene has them
             (evaluation of RGB baselines; ``rgb1`` is ``rgb0`` under the same homography).
+        partner_rule: with ``partner_offset``, ``"forward"`` (``+offset``, ``-offset`` at the scene's end) or
+            ``"larger_motion"`` (the release's evaluator: of +-offset the side with the larger motion).
     """
 
     def __init__(
@@ -50,7 +52,11 @@ class PairDataset(Dataset):
         partner_offset: int | None = None,
         seed: int = 42,
         with_rgb: bool = False,
+        partner_rule: str = "forward",
     ) -> None:
+        if partner_rule not in ("forward", "larger_motion"):
+            raise ValueError(f"partner_rule must be forward or larger_motion, got {partner_rule!r}")
+        self.partner_rule = partner_rule
         self.scenes = list(scenes)
         self.with_rgb = with_rgb
         self.source = source
@@ -97,7 +103,7 @@ class PairDataset(Dataset):
             "frame0": scene.frame_ids[position],
         }
         if self.with_partner:
-            partner = self._partner(position, len(scene), rng_for(self.seed, epoch, index, STREAM_PARTNER))
+            partner = self._partner(scene, position, rng_for(self.seed, epoch, index, STREAM_PARTNER))
             image2 = scene.cube(partner)
             if self.augment_partner:
                 image2 = photometric_augment(image2, self.augment_strength, photometric)
@@ -118,11 +124,15 @@ class PairDataset(Dataset):
             sample["rgb1"] = warp_images(sample["rgb0"].unsqueeze(0), h01.unsqueeze(0), inside=False)[0][0]
         return sample
 
-    def _partner(self, position: int, n_frames: int, rng: np.random.Generator) -> int:
+    def _partner(self, scene: Scene, position: int, rng: np.random.Generator) -> int:
+        n_frames = len(scene)
         if self.partner_offset is not None:
-            partner = fixed_partner(position, n_frames, self.partner_offset)
-            if partner is None:
-                partner = fixed_partner(position, n_frames, -self.partner_offset)
+            if self.partner_rule == "larger_motion":
+                partner = larger_motion_partner(position, n_frames, self.partner_offset, scene.relative_pose)
+            else:
+                partner = fixed_partner(position, n_frames, self.partner_offset)
+                if partner is None:
+                    partner = fixed_partner(position, n_frames, -self.partner_offset)
             if partner is not None:
                 return partner
         return choose_partner(position, n_frames, self.partner_stride, self.partner_max_offset, rng)

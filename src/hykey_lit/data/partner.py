@@ -9,6 +9,8 @@ exist: the same stride and range as the reference's mature curriculum, determini
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 
@@ -35,3 +37,28 @@ def fixed_partner(position: int, n_frames: int, offset: int) -> int | None:
     """The evaluation partner ``position + offset`` (None past the end)."""
     partner = position + offset
     return partner if 0 <= partner < n_frames else None
+
+
+def motion_score(rotation: np.ndarray, translation: np.ndarray) -> float:
+    """The release's evaluator's partner score of a relative pose (docs/protocol.md, "Partner frames"):
+    [sigmoid(theta) sigmoid(10 (tau - 3e-6)) sigmoid(-6 (tau - 1.5))]^(1/3), theta the rotation angle in
+    degrees, tau the baseline in metres: larger for more rotation (and baseline, up to 1.5 m)."""
+    cos = np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0)
+    theta = float(np.degrees(np.arccos(cos)))
+    tau = float(np.linalg.norm(translation))
+
+    def sigmoid(x: float) -> float:
+        return float(1 / (1 + np.exp(-x)))
+
+    return (sigmoid(theta) * sigmoid(10 * (tau - 3e-6)) * sigmoid(-6 * (tau - 1.5))) ** (1 / 3)
+
+
+def larger_motion_partner(position: int, n_frames: int, offset: int,
+                          relative_pose: Callable[[int, int], tuple[np.ndarray, np.ndarray]]) -> int | None:
+    """The release's evaluation partner: of ``position +- offset``, the one that exists; where both do, the one
+    with the larger ``motion_score`` (ties: the later frame). None when neither exists."""
+    candidates = [p for p in (position + offset, position - offset) if 0 <= p < n_frames]
+    if len(candidates) < 2:
+        return candidates[0] if candidates else None
+    scores = [motion_score(*relative_pose(position, p)) for p in candidates]
+    return candidates[int(np.argmax(scores))]  # argmax keeps the first (later) on ties

@@ -44,12 +44,17 @@ def read_poses(path: str | Path) -> dict[int, np.ndarray]:
     return poses
 
 
+def pose_quaternions(poses: np.ndarray) -> np.ndarray:
+    """(N, 4, 4) poses -> (N, 4) unit quaternions of their rotations, scalar first (w, x, y, z)."""
+    return rotation_matrix_to_quaternion(torch.from_numpy(np.ascontiguousarray(poses[:, :3, :3]))).numpy()
+
+
 def write_poses(path: str | Path, poses: dict[int, np.ndarray]) -> None:
     """Write camera-to-world poses in the real file's column layout."""
     path = Path(path)
     ids = sorted(poses)
     mats = np.stack([poses[i] for i in ids]).astype(np.float64)
-    quats = rotation_matrix_to_quaternion(torch.from_numpy(mats[:, :3, :3].copy())).numpy()  # (w, x, y, z)
+    quats = pose_quaternions(mats)  # (w, x, y, z)
     with open(path, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(POSE_COLUMNS)

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from .bands import MOSAIC, N_BANDS
-from .calibration import HSI_CALIBRATION, CameraCalibration, read_calibration
+from .calibration import HSI_CALIBRATION, CameraCalibration, read_calibration, read_homography
 from .checks import (
     WAVELENGTH_FILE,
     check_counts,
@@ -31,6 +31,7 @@ from .errors import SceneError
 from .frame_log import read_exposures
 from .normalisation import BandStats, load_band_stats
 from .poses import read_poses, relative_pose
+from .rgb import REGISTRATION, debayer, load_bayer, register
 
 SceneKind = Literal["robotic", "invivo"]
 FRAME_NAME = re.compile(r"^(\d{8})\.npy$")
@@ -67,6 +68,9 @@ class Scene:
     dark: Reference | None = None
     has_depth: bool = False
     values_checked: bool = False  # every frame's values were checked at open (else each frame is, when read)
+    whole_counts: bool = False  # demosaiced cubes cast back to the mosaic's integer type (the release's loader)
+    rgb_to_hsi: np.ndarray | None = None  # registration of the RGB camera's frames (``RGB/``) to the cube grid
+    rgb_note: str | None = None  # why a scene with ``RGB/`` has no registered RGB, or which frames lack one
     _references: tuple[torch.Tensor, torch.Tensor] | None = field(default=None, repr=False)
 
     @property
@@ -106,6 +110,10 @@ class Scene:
         if not self.values_checked:
             check_counts(path, frame)
         cube = self._as_cube(frame)
+        if self.whole_counts and self.is_mosaic and frame.dtype.kind in "ui":
+            # the release's loader: clip to the mosaic dtype's range, then truncate toward zero
+            info = np.iinfo(frame.dtype)
+            cube = cube.clamp_(float(info.min), float(info.max)).trunc_()
         if self.radiometric:
             cube = self._calibrate(cube, self.frame_ids[i])
         return cube
@@ -126,21 +134,17 @@ class Scene:
 
     @property
     def has_rgb(self) -> bool:
-        """True when the scene has RGB frames registered to the cube grid (``pseudo_rgb/########.png``)."""
-        return (self.path / "pseudo_rgb").is_dir()
+        """True when the scene has RGB camera frames (``RGB/``) and the registration to the cube's grid."""
+        return self.rgb_to_hsi is not None
 
     def rgb(self, i: int) -> torch.Tensor:
-        """(3, H, W) float32 RGB in [0, 1] registered to the cube's pixel grid (``pseudo_rgb/``)."""
-        import cv2
-
-        path = self.path / "pseudo_rgb" / f"{self.frame_ids[i]:08d}.png"
-        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if image is None:
-            raise SceneError(path, "missing or unreadable registered RGB frame")
-        if image.shape[:2] != self.cube_size:
-            raise SceneError(path, f"RGB size {image.shape[:2]} differs from the cube's {self.cube_size}")
-        rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255
-        return torch.from_numpy(rgb).permute(2, 0, 1).contiguous()
+        """(3, H, W) float32 RGB in [0, 1]: the RGB camera's frame ``i`` demosaiced and registered to the cube's
+        pixel grid by ``H_rgb2hsi`` (zero where it does not reach), as the release's loader makes it."""
+        if self.rgb_to_hsi is None:
+            raise SceneError(self.path / "RGB", self.rgb_note or "the scene has no RGB camera frames (RGB/)")
+        frame = load_bayer(self.path / "RGB" / f"{self.frame_ids[i]:08d}.npy")
+        registered = register(debayer(frame), self.rgb_to_hsi, self.cube_size)
+        return torch.from_numpy(registered).permute(2, 0, 1).contiguous()
 
     def depth(self, i: int) -> np.ndarray:
         """(H, W) float32 z-depth in metres in the camera frame (0 where no surface), from ``depth/``."""
@@ -257,6 +261,7 @@ def open_scene(
     radiometric: bool = False,
     kind: SceneKind | None = None,
     check_values: bool | None = None,
+    whole_counts: bool = False,
 ) -> Scene:
     """Open and validate a scene folder.
 
@@ -268,6 +273,8 @@ def open_scene(
         kind: ``"robotic"`` (poses required) or ``"invivo"``; default robotic iff ``hsi_poses.csv`` exists.
         check_values: scan every frame for NaNs now; default when the frames total at most 1 GiB (otherwise
             each frame is checked when read).
+        whole_counts: cast each demosaiced cube back to the raw mosaic's integer counts, as the release's
+            loader does (``evaluate --protocol reference``); default float cubes (docs/decisions.md).
 
     Raises:
         SceneError: naming the file and the problem.
@@ -362,6 +369,8 @@ def open_scene(
         calibration = read_calibration(calib_file)
         check_intrinsics(calib_file, calibration.camera_matrix, cube_size)
 
+    rgb_to_hsi, rgb_note = _rgb_registration(path, calib_dir, frame_ids)
+
     has_depth = (path / "depth").is_dir()
     if has_depth:
         for fid in frame_ids:
@@ -381,4 +390,27 @@ def open_scene(
 
     return Scene(path=path, kind=kind, frame_ids=frame_ids, frame_shape=shape, calibration=calibration,
                  band_stats=band_stats, radiometric=radiometric, poses=poses, exposures=exposures,
-                 white=white, dark=dark, has_depth=has_depth, values_checked=check_values)
+                 white=white, dark=dark, has_depth=has_depth, values_checked=check_values,
+                 whole_counts=whole_counts, rgb_to_hsi=rgb_to_hsi, rgb_note=rgb_note)
+
+
+def _rgb_registration(path: Path, calib_dir: Path, frame_ids: list[int]) -> tuple[np.ndarray | None, str | None]:
+    """(H_rgb2hsi, note) of a scene with ``RGB/`` frames; (None, None) without them. The release's loader
+    skips a scene without ``RGB/`` and every frame without its RGB frame; here both stay HSI data, and the
+    note says what the RGB side lacks."""
+    folder = path / "RGB"
+    if not folder.is_dir():
+        return None, None
+    registration = calib_dir / REGISTRATION
+    if not registration.is_file():
+        return None, f"no {registration}: the RGB frames cannot be registered to the cube"
+    names = {f.name for f in folder.glob("*.npy")}
+    missing = [fid for fid in frame_ids if f"{fid:08d}.npy" not in names]
+    if names:
+        first = folder / sorted(names)[0]
+        shape, dtype = _frame_header(first)
+        if len(shape) != 2 or dtype.kind not in "ui":
+            raise SceneError(first, f"an RGB frame must be a 2-D raw 8-bit Bayer array, got {shape} {dtype}")
+    note = (f"{len(missing)} of {len(frame_ids)} HSI frames have no RGB frame (first: RGB/{missing[0]:08d}.npy; "
+            "the release's loader leaves such frames out)") if missing else None
+    return read_homography(registration), note

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from ..data import HyKeyDataModule, discover_scenes, open_scene
+from ..data import HyKeyDataModule, SceneError, discover_scenes, open_scene
 from ..data.samplers import evenly_spaced
 from ..geometry import fundamental_from_pose, sampson_distance, warp_points
 from ..metrics import (
@@ -44,7 +44,11 @@ class EvalConfig:
     max_frames: int | None = None
     warp: str = "paper"
     seed: int = 0
-    band_stats: str | None = None  # a stats file; None: the detector's own (a checkpoint's), else the camera's
+    band_stats: str | None = None  # a stats file; None: the detector's own (a checkpoint's), else the data's
+    protocol: str = "custom"  # the name of the protocol these values come from (``protocols.py``)
+    frames_per_scene: int | None = None  # the first N frames of each scene only
+    partner_rule: str = "forward"  # the real partner: +step, or of +-step the side of larger motion
+    whole_counts: bool = False  # demosaiced cubes cast back to integer counts (the release's loader)
 
 
 def dataset_roots(root: str | Path) -> dict[str, str]:
@@ -87,12 +91,15 @@ def _datasets(config: EvalConfig, with_rgb: bool = False) -> list[tuple[str, Any
     roots = dataset_roots(config.data)
     dm = HyKeyDataModule(robotic_root=roots.get("robotic"), invivo_root=roots.get("invivo"), warp=config.warp,
                          eval_partner_offset=config.step, num_workers=0, seed=config.seed,
-                         band_stats=config.band_stats)
+                         band_stats=config.band_stats, whole_counts=config.whole_counts,
+                         eval_partner_rule=config.partner_rule)
     out = []
     for source in roots:
         ds = dm.dataset(source, config.split)
         ds.with_rgb = with_rgb
-        out.append((source, ds, evenly_spaced(len(ds), config.max_frames)))
+        first = [i for i, (_, position) in enumerate(ds.index)
+                 if config.frames_per_scene is None or position < config.frames_per_scene]
+        out.append((source, ds, [first[i] for i in evenly_spaced(len(first), config.max_frames)]))
     return out
 
 
@@ -109,7 +116,9 @@ def export_predictions(detector: Any, config: EvalConfig, cache_dir: Path, overw
     for source, ds, i in tqdm(jobs, desc=f"evaluate {detector.name}", unit="pair", disable=not progress):
         sample = ds[(i, 0)]
         if rgb and "rgb0" not in sample:
-            raise ValueError(f"{detector.name}: scene {sample['scene']} has no registered RGB (pseudo_rgb/)")
+            scene = ds.scenes[ds.index[i][0]]
+            raise SceneError(scene.path / "RGB", f"{detector.name} needs the RGB camera's frames: "
+                                                 f"{scene.rgb_note or 'the scene has no RGB/ folder'}")
         key = "rgb" if rgb else "image"
         cubes = [sample[f"{key}0"], sample[f"{key}1"]] + ([sample[f"{key}2"]] if "image2" in sample else [])
         found = detector.detect(cubes)

@@ -10,25 +10,28 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 from tqdm import tqdm
 
 from ..data.bands import RAW_P99_COUNTS
-from ..data.calibration import CameraCalibration
 from ..data.demosaic import mosaic_from_cube
+from ..data.rgb import bayer_mosaic
 from ..data.writers import SceneWriter, write_calibration_folder, write_split
 from .render import DARK_LEVEL, Lighting, field_stop, intrinsics, render, sensor_counts
+from .rgb_camera import Rig, calibrations, make_rig
 from .spectra import xyz_to_srgb
 from .surface import HeightMap, Surface
 from .tissue import make_textures
 from .trajectories import handheld_path, hemisphere_sweep, trocar_path
 
+# v4: the release's whole scene format: RGB/ Bayer frames of a second camera (synth/rgb_camera.py), rgb_poses.csv,
+# the RGB, stereo and hand-eye calibration with homographies/, a frame log with the gripper's pose; pseudo_rgb/
+# is gone. The HSI frames are v3's, bit for bit (the RGB camera draws from its own random stream).
 # v3: the demo's test scenes are 112 frames long (>= 600 real pairs at the demo's partner offset of 6), the blood
 # content has 6 mm and 2.3 mm mottling (tissue.MOTTLE), highlights have 0.4 of their former strength
 # (render.Lighting): pose is measurable on the demo cubes (docs/expected_numbers.md, "The demo benchmark").
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 4
 # The real camera's raw 99th percentiles per band (SPEC Part B 1.5): exposure is set to land near them.
 REAL_RAW_HI = RAW_P99_COUNTS
 ILLUMINANTS = {"lap": "kinoton_75p_xenon", "surg": "cie_led_b3"}
@@ -132,17 +135,21 @@ class _Organ:
 
 
 def write_scene(root: Path, spec: SceneSpec, index: int, organ: _Organ, preset: Preset, seed: int,
-                with_poses: bool, noise: bool = True, on_frame: Callable[[], None] | None = None) -> Path:
-    """Render and write one scene folder."""
+                with_poses: bool, noise: bool = True, on_frame: Callable[[], None] | None = None,
+                rig: Rig | None = None) -> Path:
+    """Render and write one scene folder: the HSI mosaics and, through ``rig``'s RGB camera, the RGB Bayer
+    frames and their poses (the release's whole scene format), with depth and tissue labels beside them."""
     rng = np.random.default_rng([seed, index, 7])
+    rgb_rng = np.random.default_rng([seed, index, 11])  # its own stream: the HSI frames do not depend on it
     h, w = preset.height, preset.width
     k = intrinsics(h, w)
+    rig = rig or make_rig(k, (h, w))
     lighting = Lighting(spec.lighting, ILLUMINANTS[spec.lighting])
     texture = organ.appearance(lighting.illuminant)
     labels = torch.from_numpy(organ.textures.labels)
     target = np.array([*organ.surface.centre, organ.surface.height * 0.6])
     poses = _poses(spec, target, rng)
-    writer = SceneWriter(root / spec.name(index))
+    writer = SceneWriter(root / spec.name(index), hand_eye=rig.hand_eye)
     gain = display = None
     for i, pose in enumerate(poses):
         frame = render(organ.height_map, texture, labels, k, pose, (h, w), lighting, frame=float(i))
@@ -154,14 +161,14 @@ def write_scene(root: Path, spec: SceneSpec, index: int, organ: _Organ, preset: 
             display = 0.9 / max(float(y99), 1e-9)
         mosaic = sensor_counts(mosaic_from_cube(frame.signal), gain, rng, noise)
         exposure = int(round(gain * 15))
+        rgb_pose = rig.rgb_pose(pose)
+        rgb_view = render(organ.height_map, texture, labels, rig.rgb_k, rgb_pose, rig.rgb_size, lighting,
+                          frame=float(i))
         writer.add_frame(i, mosaic, exposure_us=exposure, pose=pose if with_poses else None,
-                         depth=frame.depth.numpy())
+                         depth=frame.depth.numpy(), rgb=rgb_bayer(rgb_view.xyz, display, rgb_rng, noise),
+                         rgb_pose=rgb_pose if with_poses else None)
         (writer.path / "labels").mkdir(exist_ok=True)
         np.save(writer.path / "labels" / f"{i:08d}.npy", frame.labels.numpy())
-        (writer.path / "pseudo_rgb").mkdir(exist_ok=True)
-        srgb = xyz_to_srgb(frame.xyz.permute(1, 2, 0).numpy() * display)
-        cv2.imwrite(str(writer.path / "pseudo_rgb" / f"{i:08d}.png"),
-                    cv2.cvtColor((srgb * 255 + 0.5).astype(np.uint8), cv2.COLOR_RGB2BGR))
         if on_frame is not None:
             on_frame()
     # References at the frames' exposure: a 95% white tile 10 cm in front of the scope, and a capped lens.
@@ -170,6 +177,15 @@ def write_scene(root: Path, spec: SceneSpec, index: int, organ: _Organ, preset: 
     white = sensor_counts(mosaic_from_cube(white_signal * ray_cos.pow(4)), gain, rng, noise)
     dark = sensor_counts(torch.zeros(4 * h, 4 * w), gain, rng, noise)
     return writer.finish(white=white, dark=dark, reference_exposure_us=int(round(gain * 15)))
+
+
+def rgb_bayer(xyz: torch.Tensor, display: float, rng: np.random.Generator, noise: bool = True) -> np.ndarray:
+    """The RGB camera's raw frame: (3, H, W) CIE XYZ -> sRGB at the exposure ``display`` -> 8 bits with
+    sensor noise (1.5 counts) -> the Bayer mosaic the release stores."""
+    srgb = xyz_to_srgb(xyz.permute(1, 2, 0).numpy() * display) * 255
+    if noise:
+        srgb = srgb + rng.normal(0.0, 1.5, srgb.shape)
+    return bayer_mosaic(np.clip(np.rint(srgb), 0, 255).astype(np.uint8))
 
 
 def _ray_cosines(k: np.ndarray, h: int, w: int) -> np.ndarray:
@@ -193,10 +209,12 @@ def generate(out: str | Path, preset: str = "demo", seed: int = 0, progress: boo
     total = sum(s.frames for s in p.robotic + p.invivo)
     bar = tqdm(total=total, desc=f"synth {preset}", unit="frame", disable=not progress)
     organs: dict[str, _Organ] = {}
+    rig = make_rig(intrinsics(p.height, p.width), (p.height, p.width))
     for source, specs in (("robotic", p.robotic), ("invivo", p.invivo)):
         root = roots[source]
         root.mkdir(parents=True, exist_ok=True)
-        write_calibration_folder(root, CameraCalibration(camera_matrix=intrinsics(p.height, p.width)))
+        hsi, rgb, stereo = calibrations(rig, (p.height, p.width))
+        write_calibration_folder(root, hsi, rgb=rgb, stereo=stereo, rgb_to_hsi=rig.registration)
         splits: dict[str, list[str]] = {"train": [], "val": [], "test": []}
         for index, spec in enumerate(specs):
             if spec.organ not in organs:
@@ -205,7 +223,7 @@ def generate(out: str | Path, preset: str = "demo", seed: int = 0, progress: boo
                                             p.texture, breathing=0.03 if source == "invivo" else 0.0)
             offset = 0 if source == "robotic" else 200
             path = write_scene(root, spec, index + offset, organs[spec.organ], p, seed, source == "robotic",
-                               noise=noise, on_frame=bar.update)
+                               noise=noise, on_frame=bar.update, rig=rig)
             splits[spec.split].append(path.name)
         for split, names in splits.items():
             write_split(root / "splits" / f"{split}.yaml", names)

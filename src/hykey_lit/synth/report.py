@@ -1,15 +1,14 @@
 """Realism report of a synthetic dataset: ``python -m hykey_lit.synth --report DIR``.
 
 Prints per-band raw percentiles against the real camera's stats, the mean spectral angle between tissue
-classes, RGB versus 16-band contrast of the iso-luminant oxygenation patches, the fraction of saturated
-pixels, and writes a PNG sheet of pseudo-RGB frames, band images and depth.
+classes, RGB (the RGB camera's registered frames) versus 16-band contrast of the iso-luminant oxygenation
+patches, the fraction of saturated pixels, and writes a PNG sheet of RGB frames, band images and depth.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -60,7 +59,6 @@ def report(root: str | Path, frames_per_scene: int = 4, out: str | Path | None =
                 total += mosaic.size
                 raws.append(raw.reshape(16, -1)[:, ::7])
                 labels_file = path / "labels" / f"{scene.frame_ids[i]:08d}.npy"
-                rgb_file = path / "pseudo_rgb" / f"{scene.frame_ids[i]:08d}.png"
                 if labels_file.exists():
                     labels = np.load(labels_file)
                     seen = scene.depth(i) > 0 if scene.has_depth else np.ones(labels.shape, bool)
@@ -70,9 +68,8 @@ def report(root: str | Path, frames_per_scene: int = 4, out: str | Path | None =
                             class_spectra.setdefault(int(cls), []).append(raw[:, sel].mean(axis=1))
                     patch = (labels == OXY_PATCH) & seen
                     ring = _ring(patch) & (labels == PARENCHYMA) & seen
-                    if patch.sum() > 10 and ring.sum() > 10 and rgb_file.exists():
-                        rgb = cv2.cvtColor(cv2.imread(str(rgb_file)), cv2.COLOR_BGR2RGB).astype(np.float64)
-                        rgb_contrast.append(_contrast(rgb.transpose(2, 0, 1), patch, ring))
+                    if patch.sum() > 10 and ring.sum() > 10 and scene.has_rgb:  # the RGB camera, registered
+                        rgb_contrast.append(_contrast(scene.rgb(i).numpy().astype(np.float64), patch, ring))
                         hsi_contrast.append(_contrast(raw, patch, ring))
                 if len(sheet_rows) < 6 and i == 0:
                     sheet_rows.append((scene, i))
@@ -116,13 +113,11 @@ def _sheet(rows: list[tuple[Scene, int]], path: Path) -> None:
     fig, axes = plt.subplots(len(rows), 5, figsize=(15, 2.4 * len(rows)), squeeze=False)
     for r, (scene, i) in enumerate(rows):
         cube = scene.cube(i).numpy()
-        rgb_file = scene.path / "pseudo_rgb" / f"{scene.frame_ids[i]:08d}.png"
-        rgb = (cv2.cvtColor(cv2.imread(str(rgb_file)), cv2.COLOR_BGR2RGB) if rgb_file.exists()
-               else cube[[15, 8, 0]].transpose(1, 2, 0))
+        rgb = scene.rgb(i).numpy().transpose(1, 2, 0) if scene.has_rgb else cube[[15, 8, 0]].transpose(1, 2, 0)
         panels = [rgb,
                   cube[0], cube[8], cube[15], scene.depth(i) if scene.has_depth else np.zeros(cube.shape[1:])]
-        titles = ["pseudo-RGB", f"band 0 ({WAVELENGTHS_NM[0]:.0f} nm)", f"band 8 ({WAVELENGTHS_NM[8]:.0f} nm)",
-                  f"band 15 ({WAVELENGTHS_NM[15]:.0f} nm)", "depth (m)"]
+        titles = ["RGB camera (registered)", f"band 0 ({WAVELENGTHS_NM[0]:.0f} nm)",
+                  f"band 8 ({WAVELENGTHS_NM[8]:.0f} nm)", f"band 15 ({WAVELENGTHS_NM[15]:.0f} nm)", "depth (m)"]
         for c, (panel, title) in enumerate(zip(panels, titles)):
             ax = axes[r, c]
             im = ax.imshow(panel, cmap="gray" if 1 <= c <= 3 else "viridis")
