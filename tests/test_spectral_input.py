@@ -25,6 +25,24 @@ def test_input_names_parse_to_channels_and_bad_ones_are_config_errors() -> None:
             HyKeyLitModule(network=HyKeyNet(channels=(4, 8, 8), dim=8), input=bad)
 
 
+def test_the_camera_input_sees_the_stacked_rgb_frame_and_keeps_the_cubes_mask() -> None:
+    torch.manual_seed(0)
+    net = HyKeyLitModule(network=HyKeyNet(channels=(4, 8, 8), dim=8), input="camera").network.eval()
+    assert net.bands == 3 and input_channels("camera") == 3
+    cube, rgb = torch.rand(1, 16, 36, 44) * 0.5 + 0.2, torch.rand(1, 3, 36, 44)
+    cube[:, :, :5] = 0.0
+    rgb[:, :, -6:] = 0.0  # black in the RGB frame but valid in the cube: the cube's mask decides
+    with torch.no_grad():
+        out = net(torch.cat([cube, rgb], 1))
+        other_bands = net(torch.cat([cube * 1.2, rgb], 1))  # the same mask, other band values
+        other_rgb = net(torch.cat([cube, rgb.flip(-1)], 1))
+    assert torch.equal(out["valid"], intensity_mask(cube)) and out["valid"][..., -6:, :].all()
+    assert torch.equal(out["scores"], other_bands["scores"])  # the network reads the camera frame only
+    assert not torch.equal(out["scores"], other_rgb["scores"])
+    with pytest.raises(ValueError, match="built for 19 bands"):
+        net(cube)
+
+
 @pytest.mark.parametrize("kind", ["rgb", "mean", "bands=0,2,4,6,8,10,12,14"])
 def test_each_input_builds_its_network_and_keeps_the_cubes_mask(kind: str) -> None:
     torch.manual_seed(0)

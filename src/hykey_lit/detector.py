@@ -18,6 +18,7 @@ import torch
 from torch import Tensor
 
 from .checkpoints import load_network
+from .data.bands import N_BANDS
 
 
 class Detector:
@@ -43,8 +44,11 @@ class Detector:
         self.hyper_parameters = loaded.hyper_parameters
 
     def normalise(self, counts: Tensor | np.ndarray) -> Tensor:
-        """Raw demosaiced counts (C, H, W) or (B, C, H, W) -> the network's [0, 1] input (the band stats)."""
-        return self.band_stats.normalise(torch.as_tensor(counts, dtype=torch.float32))
+        """Raw demosaiced counts (16, H, W) or (B, 16, H, W) -> the network's [0, 1] input (the band stats);
+        channels after the 16 bands (a ``camera`` model's RGB frame, in [0, 1]) pass unchanged."""
+        x = torch.as_tensor(counts, dtype=torch.float32)
+        bands = self.band_stats.normalise(x[..., :N_BANDS, :, :])
+        return torch.cat([bands, x[..., N_BANDS:, :, :]], dim=-3) if x.shape[-3] > N_BANDS else bands
 
     @torch.inference_mode()
     def detect(self, cube: Tensor | np.ndarray, *, raw: bool = False,

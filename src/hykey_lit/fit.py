@@ -34,6 +34,7 @@ from lightning.pytorch.loggers import CSVLogger, WandbLogger
 from .config_checks import ConfigError
 from .cpu_backend.cpu_memory import keep_freed_memory
 from .data import HyKeyDataModule
+from .models.spectral_input import needs_camera_frames
 from .training import CheckpointError, HyKeyLitModule, network_spec
 
 
@@ -91,6 +92,13 @@ def holds_a_run(run_dir: Path) -> bool:
             or (run_dir / "test_metrics.json").exists())
 
 
+def _reads_camera_frames(kind: str) -> bool:
+    try:
+        return needs_camera_frames(kind)
+    except ValueError:  # the module's own check names the key and the choices
+        return False
+
+
 class HyKeyCLI(LightningCLI):
     """LightningCLI with run folders, W&B + CSV loggers and the checkpoint callbacks built in.
 
@@ -112,6 +120,8 @@ class HyKeyCLI(LightningCLI):
         self.config_init = self.parser.instantiate_classes(self.config)
 
     def add_arguments_to_parser(self, parser: Any) -> None:
+        # model.input camera reads the RGB camera's frames: the data stack them after the bands
+        parser.link_arguments("model.input", "data.with_rgb", compute_fn=_reads_camera_frames)
         parser.add_argument("--run_name", default="demo", help="outputs go to <runs_dir>/<run_name>/")
         parser.add_argument("--runs_dir", default="runs")
         parser.add_argument("--ckpt_path", default=None,

@@ -37,7 +37,7 @@ def infer_pair(detector: Any, scene_dir: str | Path, index: int, pair: str = "pl
         raise IndexError(f"--index {index} is outside the scene's {len(scene)} frames")
     real = pair == "real"
     dataset = PairDataset([scene], source=scene.kind, with_partner=real, warp="paper", augment_strength=0.0,
-                          partner_offset=step, seed=43)
+                          partner_offset=step, seed=43, stack_rgb=getattr(detector, "stack_rgb", False))
     sample = dataset[(index, 0)]
     other = sample["image2"] if real else sample["image1"]
     p0, p1 = detector.detect([sample["image0"], other])

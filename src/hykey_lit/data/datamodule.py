@@ -52,6 +52,8 @@ class HyKeyDataModule(L.LightningDataModule):
         whole_counts: demosaiced cubes cast back to integer counts, as the release's loader does.
         eval_partner_rule: ``forward`` (``+eval_partner_offset``) or ``larger_motion`` (the release's
             evaluator: of +- the offset, the side with the larger motion).
+        with_rgb: every view carries the RGB camera's registered frame after the 16 bands (19 channels), for
+            ``model.input: camera``; ``fit`` sets it from ``model.input``.
     """
 
     def __init__(
@@ -80,6 +82,7 @@ class HyKeyDataModule(L.LightningDataModule):
         cache_dir: str | None = None,
         whole_counts: bool = False,
         eval_partner_rule: str = "forward",
+        with_rgb: bool = False,
     ) -> None:
         super().__init__()
         self._synthetic_dir: Path | None = None
@@ -153,6 +156,7 @@ class HyKeyDataModule(L.LightningDataModule):
             "warp": hp.warp,
             "augment_strength": hp.augment_strength if training else 0.0,
             "seed": hp.seed if training else hp.seed + 1,
+            "stack_rgb": hp.with_rgb,
         }
         scenes = self.scenes(source, split)
         if not scenes:

@@ -10,6 +10,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from .bands import N_BANDS
 from .errors import SceneError
 from .homography import WarpPreset, sample_homography, warp_images
 from .partner import choose_partner, fixed_partner, larger_motion_partner
@@ -37,6 +38,8 @@ class PairDataset(Dataset):
             (evaluation of RGB baselines; ``rgb1`` is ``rgb0`` under the same homography).
         partner_rule: with ``partner_offset``, ``"forward"`` (``+offset``, ``-offset`` at the scene's end) or
             ``"larger_motion"`` (the release's evaluator: of +-offset the side with the larger motion).
+        stack_rgb: every view is the cube's 16 bands followed by the RGB camera's registered frame (19
+            channels; ``model.input: camera``), warped together; the photometric draws apply to each part.
     """
 
     def __init__(
@@ -53,6 +56,7 @@ class PairDataset(Dataset):
         seed: int = 42,
         with_rgb: bool = False,
         partner_rule: str = "forward",
+        stack_rgb: bool = False,
     ) -> None:
         if partner_rule not in ("forward", "larger_motion"):
             raise ValueError(f"partner_rule must be forward or larger_motion, got {partner_rule!r}")
@@ -73,6 +77,12 @@ class PairDataset(Dataset):
                     raise SceneError(scene.path, "pairs with a second view need poses and intrinsics")
                 if len(scene) < 2:
                     raise SceneError(scene.path, "pairs with a second view need at least two frames")
+        self.stack_rgb = stack_rgb
+        if stack_rgb:
+            for scene in self.scenes:
+                if not scene.has_rgb:
+                    raise SceneError(scene.path / "RGB", "model.input camera needs the RGB camera's frames: "
+                                                         f"{scene.rgb_note or 'the scene has no RGB/ folder'}")
         self.index = [(s, f) for s, scene in enumerate(self.scenes) for f in range(len(scene))]
 
     def __len__(self) -> int:
@@ -82,7 +92,7 @@ class PairDataset(Dataset):
         index, epoch = key if isinstance(key, tuple) else (key, 0)
         scene_index, position = self.index[index]
         scene = self.scenes[scene_index]
-        image0 = scene.cube(position)
+        image0 = self._view(scene, position)
         _, h, w = image0.shape
         if self.warp is None:
             homography = np.eye(3)
@@ -92,8 +102,8 @@ class PairDataset(Dataset):
         # the network computes each view's validity mask itself (SPEC Part B 1.9): none is made here
         warped, _ = warp_images(image0.unsqueeze(0), h01.unsqueeze(0), inside=False)
         photometric = rng_for(self.seed, epoch, index, STREAM_PHOTOMETRIC)
-        image0 = photometric_augment(image0, self.augment_strength, photometric)
-        image1 = photometric_augment(warped[0], self.augment_strength, photometric)
+        image0 = self._augment(image0, photometric)
+        image1 = self._augment(warped[0], photometric)
         sample: dict[str, Any] = {
             "image0": image0,
             "image1": image1,
@@ -104,9 +114,9 @@ class PairDataset(Dataset):
         }
         if self.with_partner:
             partner = self._partner(scene, position, rng_for(self.seed, epoch, index, STREAM_PARTNER))
-            image2 = scene.cube(partner)
+            image2 = self._view(scene, partner)
             if self.augment_partner:
-                image2 = photometric_augment(image2, self.augment_strength, photometric)
+                image2 = self._augment(image2, photometric)
             rotation, translation = scene.relative_pose(position, partner)
             k = torch.from_numpy(scene.K).to(torch.float32)
             sample.update({
@@ -123,6 +133,17 @@ class PairDataset(Dataset):
             sample["rgb0"] = scene.rgb(position)
             sample["rgb1"] = warp_images(sample["rgb0"].unsqueeze(0), h01.unsqueeze(0), inside=False)[0][0]
         return sample
+
+    def _view(self, scene: Scene, position: int) -> torch.Tensor:
+        cube = scene.cube(position)
+        return torch.cat([cube, scene.rgb(position)]) if self.stack_rgb else cube
+
+    def _augment(self, image: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
+        """The photometric draws of one view: the bands and a stacked camera frame each get their own."""
+        if image.shape[0] == N_BANDS:
+            return photometric_augment(image, self.augment_strength, rng)
+        return torch.cat([photometric_augment(image[:N_BANDS], self.augment_strength, rng),
+                          photometric_augment(image[N_BANDS:], self.augment_strength, rng)])
 
     def _partner(self, scene: Scene, position: int, rng: np.random.Generator) -> int:
         n_frames = len(scene)

@@ -87,12 +87,13 @@ def _cache_key(identity: dict[str, Any], config: EvalConfig) -> str:
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 
-def _datasets(config: EvalConfig, with_rgb: bool = False) -> list[tuple[str, Any, list[int]]]:
+def _datasets(config: EvalConfig, with_rgb: bool = False, stack_rgb: bool = False
+              ) -> list[tuple[str, Any, list[int]]]:
     roots = dataset_roots(config.data)
     dm = HyKeyDataModule(robotic_root=roots.get("robotic"), invivo_root=roots.get("invivo"), warp=config.warp,
                          eval_partner_offset=config.step, num_workers=0, seed=config.seed,
                          band_stats=config.band_stats, whole_counts=config.whole_counts,
-                         eval_partner_rule=config.partner_rule)
+                         eval_partner_rule=config.partner_rule, with_rgb=stack_rgb)
     out = []
     for source in roots:
         ds = dm.dataset(source, config.split)
@@ -112,7 +113,8 @@ def export_predictions(detector: Any, config: EvalConfig, cache_dir: Path, overw
         return torch.load(path, weights_only=False)
     records = []
     rgb = getattr(detector, "modality", "hsi") == "rgb"
-    jobs = [(source, ds, i) for source, ds, indices in _datasets(config, rgb) for i in indices]
+    stack = getattr(detector, "stack_rgb", False)
+    jobs = [(source, ds, i) for source, ds, indices in _datasets(config, rgb, stack) for i in indices]
     for source, ds, i in tqdm(jobs, desc=f"evaluate {detector.name}", unit="pair", disable=not progress):
         sample = ds[(i, 0)]
         if rgb and "rgb0" not in sample:
@@ -244,7 +246,7 @@ def _figures(detector: Any, config: EvalConfig, records: list[dict[str, Any]], p
     import matplotlib.pyplot as plt
 
     folder.mkdir(parents=True, exist_ok=True)
-    datasets = {s: ds for s, ds, _ in _datasets(config)}
+    datasets = {s: ds for s, ds, _ in _datasets(config, stack_rgb=getattr(detector, "stack_rgb", False))}
     done: set[str] = set()
     for rec in records:
         if rec["scene"] in done:

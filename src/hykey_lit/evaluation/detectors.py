@@ -29,6 +29,9 @@ class LearnedDetector:
         self.radiometric = self.detector.radiometric
         self.top_k, self.device = top_k, device
         self.bf16 = False  # bf16 autocast of the network on a GPU (``evaluate --protocol reference``)
+        view = getattr(self.network, "view", None)
+        # model.input camera: the views are the bands with the registered RGB camera frame stacked after them
+        self.stack_rgb = view is not None and getattr(view, "kind", None) == "camera"
         # a folder's name; else the run and checkpoint names: two checkpoints of one run are told apart
         given = Path(checkpoint)
         run = self.path.parent.parent.name if self.path.parent.name == "checkpoints" else None

@@ -6,6 +6,7 @@ from __future__ import annotations
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from ..data.bands import N_BANDS
 from .dkd import detect_keypoints, sample_descriptors
 from .masking import intensity_mask
 
@@ -36,7 +37,7 @@ class DenseKeypointNet(nn.Module):
         if not isinstance(x, Tensor) or x.dim() != 4:
             shape = tuple(x.shape) if isinstance(x, Tensor) else type(x).__name__
             raise ValueError(f"{name} expects a (B, C, H, W) cube, got {shape}")
-        expected = 16 if self.view is not None else self.bands
+        expected = self.view.input_bands if self.view is not None else self.bands
         if x.shape[1] != expected:
             raise ValueError(f"{name} was built for {expected} bands but the input has {x.shape[1]} "
                              f"(shape {tuple(x.shape)}); cubes are (B, bands, H, W)")
@@ -50,7 +51,8 @@ class DenseKeypointNet(nn.Module):
         """The input zero-padded at the bottom/right to a multiple of ``pad_multiple``, and the (B, 1, H, W)
         validity mask of the unpadded input (SPEC Part B 1.9, 3.1)."""
         h, w = x.shape[-2:]
-        valid = intensity_mask(x, self.mask_min, self.mask_max)  # of the cube, whatever the network sees
+        # of the cube's bands, whatever the network sees (a camera frame stacked after them included)
+        valid = intensity_mask(x[:, :N_BANDS], self.mask_min, self.mask_max)
         if self.view is not None:
             x = self.view(x)
         pad_h, pad_w = -h % self.pad_multiple, -w % self.pad_multiple

@@ -5,7 +5,10 @@
   ``synth.spectra.bands_to_xyz_matrix`` (fitted on tissue spectra), each image exposed so that its 99th
   percentile of Y is 0.9 (as the generator exposes its pseudo-RGB frames), then the sRGB curve: 3 channels;
 - ``mean``: the mean of the normalised bands, 1 channel (a grey camera);
-- ``bands=0,2,4,...``: those bands (e.g. the 8 alternate ones).
+- ``bands=0,2,4,...``: those bands (e.g. the 8 alternate ones);
+- ``camera``: the RGB camera's frame registered to the cube (docs/protocol.md, RGB frames), 3 channels: the
+  data then deliver 19 channels, the 16 bands and the frame's RGB (``data.with_rgb``, set by ``fit``), and
+  the view keeps the last three (the learned RGB baselines of the paper's Tables 2 and 3).
 
 The validity mask is always the 16-band cube's (``DenseKeypointNet.pad_and_mask``), so every input is trained
 and scored on the same pixels.
@@ -19,13 +22,14 @@ from torch import Tensor, nn
 
 from ..data.bands import DARK_COUNTS, N_BANDS
 
-KINDS = ("hsi", "rgb", "mean", "bands=...")
+KINDS = ("hsi", "rgb", "mean", "camera", "bands=...")
+CAMERA_CHANNELS = 3  # appended after the 16 bands when the input is the registered RGB camera frame
 
 
 def parse_input(text: str) -> tuple[str, tuple[int, ...]]:
     """``"rgb"`` -> ("rgb", ()); ``"bands=0,2,4"`` -> ("bands", (0, 2, 4))."""
     text = str(text).strip()
-    if text in ("hsi", "rgb", "mean"):
+    if text in ("hsi", "rgb", "mean", "camera"):
         return text, ()
     if text.startswith("bands="):
         try:
@@ -40,11 +44,17 @@ def parse_input(text: str) -> tuple[str, tuple[int, ...]]:
 
 def input_channels(text: str) -> int:
     kind, picks = parse_input(text)
-    return {"hsi": N_BANDS, "rgb": 3, "mean": 1}.get(kind, len(picks))
+    return {"hsi": N_BANDS, "rgb": 3, "mean": 1, "camera": CAMERA_CHANNELS}.get(kind, len(picks))
+
+
+def needs_camera_frames(text: str) -> bool:
+    """Whether ``model.input`` reads the RGB camera's frames (the data must stack them after the bands)."""
+    return parse_input(text)[0] == "camera"
 
 
 class SpectralInput(nn.Module):
-    """(B, 16, H, W) normalised cube -> (B, C, H, W) network input, C = ``input_channels(kind)``."""
+    """(B, 16, H, W) normalised cube (19 channels for ``camera``) -> (B, C, H, W) network input,
+    C = ``input_channels(kind)``."""
 
     def __init__(self, kind: str, band_lo: np.ndarray | None = None, band_hi: np.ndarray | None = None) -> None:
         super().__init__()
@@ -68,6 +78,11 @@ class SpectralInput(nn.Module):
     def channels(self) -> int:
         return input_channels(self.kind_text)
 
+    @property
+    def input_bands(self) -> int:
+        """Channels the view takes: the 16 bands, and the camera's RGB after them for ``camera``."""
+        return N_BANDS + (CAMERA_CHANNELS if self.kind == "camera" else 0)
+
     def set_band_stats(self, lo: np.ndarray, hi: np.ndarray) -> None:
         """The normalisation the data use (rgb recovers counts with it)."""
         if self.kind == "rgb":
@@ -83,6 +98,8 @@ class SpectralInput(nn.Module):
             return x.mean(dim=1, keepdim=True)
         if self.kind == "bands":
             return x[:, list(self.picks)]
+        if self.kind == "camera":
+            return x[:, N_BANDS:N_BANDS + CAMERA_CHANNELS]
         lo, hi = self.band_lo.view(1, -1, 1, 1), self.band_hi.view(1, -1, 1, 1)
         signal = (lo + x.float() * (hi - lo) - self.dark).clamp_min(0)
         xyz = torch.einsum("bchw,cd->bdhw", signal, self.to_xyz)
