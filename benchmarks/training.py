@@ -3,7 +3,8 @@ against a plain per-image, per-pair implementation of the same step, in the same
 
     python benchmarks/training.py [--device cpu|cuda] [--height 272 --width 512] [--repeats 2]
 
-The plain step is the reference's shape (SPEC Part B 5.1, 8.8): the plain layer-by-layer network, one
+The plain step is the reference's shape (docs/protocol.md, Losses; docs/decisions.md): the plain layer-by-layer
+network, one
 forward per image (I0, I1 and I2 once each, batch 1), and the same loss terms evaluated one pair at a time
 (DKD again on I0 for its second pair). The batched step is ``HyKeyLitModule.compute_losses``: one forward
 of the fast network over all views, descriptors computed only at the sampled points (``HeadDescriptorField``).

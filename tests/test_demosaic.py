@@ -9,7 +9,7 @@ from hykey_lit.data import WAVELENGTHS_NM, demosaic, mosaic_from_cube
 from hykey_lit.data.bands import BAND_COL, BAND_ROW
 from hykey_lit.data.demosaic import demosaic_literal, demosaic_positions
 
-CELL = {  # SPEC Part B 1.2: wavelength of the filter at (row, col)
+CELL = {  # docs/protocol.md, Demosaicing: wavelength of the filter at (row, col)
     (0, 0): 570.223, (0, 1): 581.096, (0, 2): 589.134, (0, 3): 596.804,
     (1, 0): 532.396, (1, 1): 545.122, (1, 2): 550.338, (1, 3): 563.194,
     (2, 0): 496.317, (2, 1): 505.908, (2, 2): 513.841, (2, 3): 525.338,

@@ -152,7 +152,8 @@ def test_planar_correspondences_threshold() -> None:
 
 
 def test_reliability_does_not_move_keypoints() -> None:
-    """SPEC Part B 5.2: the other view's score map is read at detached warped positions. Two keypoints, H a 5 px
+    """docs/protocol.md, Losses: the other view's score map is read at detached warped positions. Two keypoints, H a 5
+    px
     shift in x, S0 constant 0.5, S1 a ramp in x: the gradient into the keypoint positions is exactly 0 (it was
     [[0.0046, 0], [-0.0029, 0]] when the positions were not detached)."""
     from hykey_lit.models import sample_map
@@ -177,7 +178,7 @@ def test_reliability_does_not_move_keypoints() -> None:
 
 
 def test_reliability_partner_is_the_nearest_point_in_the_other_view() -> None:
-    """SPEC Part B 5.2: nn01(i) is the k1 nearest to H k0_i measured in view 1. H = diag(2, 0.5), k0 = (20, 20)
+    """docs/protocol.md, Losses: nn01(i) is the k1 nearest to H k0_i measured in view 1. H = diag(2, 0.5), k0 = (20, 20)
     -> (40, 10); k1 = (43, 10) is 3 px away in view 1 and (40, 12.5) 2.5 px: the second is the partner, whose
     descriptor equals k0's, so L_rel = (0 + 1) / 3. The two-view mean distance picks the first: 2 / 3."""
     hom = torch.tensor([[2.0, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0]])[None]
@@ -192,7 +193,8 @@ def test_reliability_partner_is_the_nearest_point_in_the_other_view() -> None:
 
 
 def test_epipolar_keypoints_of_i0_are_not_suppressed_by_random_points() -> None:
-    """SPEC Part B 5.3 runs DKD on I0 without random points for the epipolar term: a random point of higher score
+    """docs/protocol.md, Losses runs DKD on I0 without random points for the epipolar term: a random point of higher
+    score
     next to a detection suppresses it in the planar set, not in the epipolar one."""
     points = torch.tensor([[[10.0, 10.0], [30.0, 30.0], [11.0, 10.0]]])  # two detections, then one random point
     scores = torch.tensor([[0.5, 0.6, 0.9]])

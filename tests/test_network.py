@@ -16,7 +16,7 @@ def count_trainable(module: torch.nn.Module) -> int:
 def test_paper_parameter_count() -> None:
     net = HyKeyNet()
     assert count_trainable(net) == 1_266_465
-    # SPEC Part B 3: per-part counts and the BN running-stat buffers
+    # docs/protocol.md, Network: per-part counts and the BN running-stat buffers
     assert [count_trainable(s) for s in net.stages] == [28_704, 166_272, 664_320]
     head = sum(count_trainable(m) for m in (net.head_conv, net.head_bn, net.out_conv))
     assert head == 407_169

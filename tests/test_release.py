@@ -42,6 +42,14 @@ def test_the_release_splits_and_band_stats_are_read_as_shipped(release: dict[str
     np.testing.assert_array_equal(dm.band_stats().hi, load_band_stats(root / "configs" / "band_stats.npz").hi)
     scene = dm.scenes("robotic", "test")[0]
     assert scene.cube_size == (272, 512) and scene.has_rgb and scene.rgb(0).shape == (3, 272, 512)
+    # infer and the public loader take the released folder too; the released widths come from the file
+    from hykey_lit import load_detector
+    from hykey_lit.infer import main as infer_main
+
+    drawn = infer_main(["--checkpoint", str(release["checkpoints"]), "--scene", str(root / RELEASE_TEST),
+                        "--out", str(root.parent / "pair.png"), "--top-k", "64"])
+    assert drawn["keypoints0"] > 0 and (root.parent / "pair.png").stat().st_size > 0
+    assert load_detector(release["checkpoints"]).network.init_args["channels"] == [4, 8, 8]
     # a split naming a scene that is not there: one line naming it and the file
     (root / "configs" / "validation_set.yaml").write_text("spectral:\n  acquisition_folders: [K2_missing]\n")
     try:

@@ -65,7 +65,7 @@ def test_shipped_loss_ablation_is_the_papers_table_1() -> None:
     spec = load_spec(REPO / "ablations" / "loss_terms.yaml")
     cells = [c for c in spec.cells if c.replicate == 0]
     assert len(cells) == 10 and spec.replicates == 3 and spec.trials == 30 and spec.compare_to == "HyKey"
-    # SPEC Part A Table 1, row by row: which of pk, rp, rel, desc, epi are on
+    # the paper's Table 1, row by row: which of pk, rp, rel, desc, epi are on
     table = ["..xx.", "x.xx.", ".xxx.", "..xxx", "xx.x.", "xxxx.", "x.xxx", ".xxxx", "xxxx.", "xxxxx"]
     for cell, row in zip(cells, table):
         config = trial_config(spec, "demo", cell.overrides)
@@ -296,7 +296,7 @@ def test_report_has_the_layout_of_table_1(tmp_path: Path) -> None:
         "sqlite:///runs/sweeps/loss_terms.db", f"sqlite:///{tmp_path / 'r.db'}")
     (tmp_path / "loss_terms.yaml").write_text(text)
     spec = load_spec(tmp_path / "loss_terms.yaml")
-    # the paper's numbers for three rows (SPEC Part A); the remaining rows have not run
+    # the paper's numbers for three rows (the paper); the remaining rows have not run
     study = _fake_study(spec, {"rel+desc": (64.42, 61.87, 0.2834), "pk+rp+rel+desc": (72.47, 69.25, 0.5150),
                                "HyKey": (75.83, 72.05, 0.6718)})
     rows = table_rows(spec, study)

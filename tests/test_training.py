@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import csv
+import json
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -198,10 +202,17 @@ def test_losses_run_in_float32_under_bf16_autocast(batch: dict) -> None:
         assert value.item() == pytest.approx(reference[name].item(), rel=1e-6, abs=1e-7), name
 
 
-def test_compile_flag_compiles_the_network_in_place() -> None:
+def test_compile_flag_compiles_the_network_in_place(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``model.compile`` compiles the network itself (``nn.Module.compile``), not a wrapper around it, so that
+    checkpoints keep the network's own keys and load into an uncompiled module."""
+    compiled: list[torch.nn.Module] = []
+    monkeypatch.setattr(torch.nn.Module, "compile", lambda self, *a, **k: compiled.append(self))
     module = small_module(compile=True)
-    assert module.network._compiled_call_impl is not None  # nn.Module.compile: the state dict keeps its keys
-    assert all(not k.startswith("_orig_mod") for k in module.state_dict())
+    assert compiled == [module.network]
+    plain = small_module()
+    assert list(module.state_dict()) == list(plain.state_dict())
+    plain.load_state_dict(module.state_dict())
+    assert small_module(compile=False) is not None and len(compiled) == 1
 
 
 @pytest.mark.slow
@@ -350,22 +361,36 @@ def test_bad_checkpoints_are_one_line_naming_the_file(tiny_data: dict, tmp_path:
         fit_main(_fit_args(tiny_data, tmp_path / "other", "--test", "false", "--model.init_from", str(text)))
 
 
-def test_checkpoint_writes_are_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A write that fails half way (disk full) leaves no truncated .ckpt that looks loadable: Lightning's
-    checkpoint IO writes through an fsspec transaction (a temporary file, moved into place on success)."""
-    import errno
+FULL_DISK = """
+import json, os, sys, torch
+from hykey_lit.atomic import AtomicCheckpointIO
+folder = sys.argv[1]
+io = AtomicCheckpointIO()
+io.save_checkpoint({"state_dict": {"w": torch.zeros(10)}}, folder + "/last.ckpt")  # fits
+error = None
+try:
+    io.save_checkpoint({"state_dict": {"w": torch.zeros(200_000)}}, folder + "/last.ckpt")  # 800 kB: does not
+except OSError as err:
+    error = err.strerror
+kept = torch.load(folder + "/last.ckpt")["state_dict"]["w"].numel()
+print(json.dumps({"error": error, "files": sorted(os.listdir(folder)), "kept": kept}))
+"""
 
-    import fsspec.implementations.local as local
-    from lightning.fabric.utilities.cloud_io import _atomic_save
 
-    def full_disk(self, data):  # noqa: ANN001, ANN202
-        raise OSError(errno.ENOSPC, "No space left on device")
-
-    monkeypatch.setattr(local.LocalFileOpener, "write", full_disk)
-    target = tmp_path / "last.ckpt"
-    with pytest.raises(OSError, match="No space left"):
-        _atomic_save({"state_dict": {"w": torch.zeros(1000)}}, target)
-    assert not target.exists()
+@pytest.mark.skipif(shutil.which("unshare") is None, reason="needs unshare (util-linux) for a small tmpfs")
+def test_a_checkpoint_write_on_a_full_disk_leaves_the_previous_file_whole(tmp_path: Path) -> None:
+    """On a 256 kB tmpfs (a user-namespace mount, no root needed) the second, larger checkpoint cannot be
+    written: the error reaches the caller and the earlier checkpoint stays as it was, with no partial file."""
+    disk, script = tmp_path / "disk", tmp_path / "full_disk.py"
+    disk.mkdir()
+    script.write_text(FULL_DISK)
+    command = f"mount -t tmpfs -o size=256k tmpfs {disk} && {sys.executable} {script} {disk}"
+    done = subprocess.run(["unshare", "-rm", "sh", "-c", command], capture_output=True, text=True, timeout=120)
+    if done.returncode and "mount" in done.stderr:
+        pytest.skip(f"no user-namespace tmpfs here: {done.stderr.strip()[:200]}")
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result == {"error": "No space left on device", "files": ["last.ckpt"], "kept": 10}
 
 
 @pytest.mark.parametrize("setting, message", [

@@ -10,11 +10,9 @@ that reads the released files. Any checkpoint ``load_detector`` reads (fit's or 
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
-import torch
-
+from .atomic import atomic_torch_save
 from .checkpoints import CheckpointError, load_network, reference_checkpoint
 from .models import HyKeyNet
 
@@ -29,15 +27,7 @@ def export_reference(checkpoint: str | Path, out: str | Path) -> Path:
         raise CheckpointError(f"{loaded.path}: the release's layout holds a HyKeyNet on the 16 bands; this "
                               f"checkpoint's network is a {what}")
     ckpt = reference_checkpoint(network, epoch=int(loaded.hyper_parameters.get("epoch", 0) or 0))
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(f".{out.name}.partial")
-    try:
-        torch.save(ckpt, partial)
-        os.replace(partial, out)
-    finally:
-        partial.unlink(missing_ok=True)
-    return out
+    return atomic_torch_save(ckpt, out)
 
 
 def main(argv: list[str] | None = None) -> Path:

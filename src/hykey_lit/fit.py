@@ -30,7 +30,9 @@ from lightning.pytorch.accelerators import CPUAccelerator
 from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, ModelCheckpoint
 from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import CSVLogger, WandbLogger
+from lightning.pytorch.plugins.io import CheckpointIO
 
+from .atomic import AtomicCheckpointIO
 from .config_checks import ConfigError
 from .cpu_backend.cpu_memory import keep_freed_memory
 from .data import HyKeyDataModule
@@ -197,6 +199,10 @@ class HyKeyCLI(LightningCLI):
             trainer_config["logger"] = loggers
         trainer_config["default_root_dir"] = str(run_dir)
         extra = [self._get(self.config_init, c) for c in self._parser(self.subcommand).callback_keys]
+        plugins = trainer_config.get("plugins") or []
+        plugins = list(plugins) if isinstance(plugins, (list, tuple)) else [plugins]
+        if not any(isinstance(p, CheckpointIO) for p in plugins):
+            trainer_config["plugins"] = [*plugins, AtomicCheckpointIO()]  # no half-written checkpoint, ever
         trainer = self._instantiate_trainer(trainer_config, extra + callbacks)
         if cfg["keep_freed_memory"] and isinstance(trainer.accelerator, CPUAccelerator):
             keep_freed_memory()  # once per process; data loader workers fork after it and inherit it

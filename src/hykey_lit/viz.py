@@ -10,7 +10,8 @@ from .data.bands import PSEUDO_RGB_BANDS
 
 
 def pseudo_rgb(cube: torch.Tensor | np.ndarray) -> np.ndarray:
-    """(16, H, W) -> (H, W, 3) uint8 from bands 597/532/459 nm as R/G/B, min-max per image (SPEC Part B 7)."""
+    """(16, H, W) -> (H, W, 3) uint8 from bands 597/532/459 nm as R/G/B, min-max per image (docs/protocol.md, RGB
+    frames)."""
     c = cube.detach().float().cpu().numpy() if isinstance(cube, torch.Tensor) else np.asarray(cube, np.float32)
     rgb = c[list(PSEUDO_RGB_BANDS)].transpose(1, 2, 0)
     lo, hi = float(rgb.min()), float(rgb.max())

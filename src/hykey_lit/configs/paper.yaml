@@ -1,4 +1,4 @@
-# The paper's recipe (SPEC Part A / Part C): HyKeyNet 16-32/64/128-128, batch 6 half in-vivo half robotic,
+# The paper's recipe (the paper; docs/decisions.md): HyKeyNet 16-32/64/128-128, batch 6 half in-vivo half robotic,
 # 10,000 frames per epoch, 20 epochs, 400 detected + 400 random keypoints, 272x512 cubes, epipolar term on
 # after 5 epochs with lambda 0.25. For a GPU:
 #   python -m hykey_lit.fit --config paper --data.robotic_root /data/robotic --data.invivo_root /data/invivo

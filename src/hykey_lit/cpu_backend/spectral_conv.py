@@ -1,6 +1,6 @@
 """3x3x3 spectral-stride-2 convolutions run as batched 2D convolutions.
 
-PyTorch's CPU backend runs HyKey's Conv3d layers far below the speed of its 2D kernels (SPEC Part B 3 notes
+PyTorch's CPU backend runs HyKey's Conv3d layers far below the speed of its 2D kernels (docs/protocol.md, Network notes
 that stage 1 holds most of the compute). A Conv3d with kernel (3, 3, 3), stride (2, 1, 1) and padding 1 is
 exactly a Conv2d whose input channels are the three neighbouring bands of each output band stacked together,
 batched over the output bands; the optimised 2D kernels (oneDNN on CPU, cuDNN on GPU) then run it.

@@ -1,4 +1,4 @@
-"""The XIMEA MQ022HG-IM-SM4x4 mosaic: band positions and wavelengths (SPEC Part B 1.2)."""
+"""The XIMEA MQ022HG-IM-SM4x4 mosaic: band positions and wavelengths (docs/protocol.md, Demosaicing)."""
 
 from __future__ import annotations
 
@@ -21,12 +21,12 @@ BAND_ROW = RAW_INDEX // MOSAIC  # row offset of each output band in the cell
 BAND_COL = RAW_INDEX % MOSAIC
 WAVELENGTHS_NM = _CELL_WAVELENGTHS.reshape(-1)[RAW_INDEX]
 
-# Bands of the pseudo-RGB rendering used for display (SPEC Part B 7): R, G, B = 597, 532, 459 nm.
+# Bands of the pseudo-RGB rendering used for display (docs/protocol.md, RGB frames): R, G, B = 597, 532, 459 nm.
 PSEUDO_RGB_BANDS = (15, 8, 0)
 # The band HSI intrinsics were calibrated on (545 nm).
 CALIBRATION_BAND = 9
 
-# The real camera's raw-count 99th percentiles per band and its dark level (SPEC Part B 1.5: 1st percentiles
-# 10-13 counts): where the synthetic generator and the converter put their counts.
+# The real camera's raw-count 99th percentiles per band and its dark level (docs/protocol.md, Band statistics: 1st
+# percentiles 10-13 counts): where the synthetic generator and the converter put their counts.
 RAW_P99_COUNTS = np.array([504, 577, 605, 674, 702, 761, 793, 788, 728, 747, 762, 806, 869, 917, 1020, 1023.0])
 DARK_COUNTS = 10.0

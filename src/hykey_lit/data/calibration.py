@@ -1,4 +1,4 @@
-"""Camera calibration files: OpenCV FileStorage XML (SPEC Part B 1.7) and registration homographies."""
+"""Camera calibration files: OpenCV FileStorage XML (docs/protocol.md, Dataset format) and registration homographies."""
 
 from __future__ import annotations
 
@@ -157,7 +157,7 @@ def read_homography(path: str | Path) -> np.ndarray:
 
 
 def registration_homographies(k_hsi: np.ndarray, k_rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(H_hsi2rgb, H_rgb2hsi) from intrinsics alone, as the reference computes them (SPEC Part B 1.6)."""
+    """(H_hsi2rgb, H_rgb2hsi) from intrinsics alone, as the reference computes them (docs/protocol.md, RGB frames)."""
     a_h = k_hsi[1, 1] / k_hsi[0, 0]
     a_r = k_rgb[1, 1] / k_rgb[0, 0]
     s = np.diag([1.0, a_h / a_r, 1.0])

@@ -1,6 +1,6 @@
 """Checks of what a scene's files hold: frames in the camera's units, references, intrinsics. Each problem that
 is certainly wrong raises ``SceneError`` naming the file; a plausible but suspicious one warns once, with
-numbers (SPEC Part B 1.2: raw frames are 10-bit counts, 0-1023)."""
+numbers (docs/protocol.md, Demosaicing: raw frames are 10-bit counts, 0-1023)."""
 
 from __future__ import annotations
 
@@ -109,7 +109,8 @@ def check_intrinsics(path: Path, k: np.ndarray, size: tuple[int, int]) -> None:
         raise SceneError(path, f"camera_matrix is singular: {k.tolist()}")
     if not (0 <= cx <= w - 1 and 0 <= cy <= h - 1):
         raise SceneError(path, f"principal point ({cx:g}, {cy:g}) lies outside the {w}x{h} cube (intrinsics of "
-                               "the raw mosaic? they must be in demosaiced-cube pixels, SPEC Part B 1.7)")
+                               "the raw mosaic? they must be in demosaiced-cube pixels, docs/protocol.md, "
+                               "Dataset format)")
 
 
 def check_poses_move(path: Path, poses: dict[int, np.ndarray]) -> None:

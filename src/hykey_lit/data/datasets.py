@@ -99,7 +99,8 @@ class PairDataset(Dataset):
         else:
             homography = sample_homography(h, w, rng_for(self.seed, epoch, index, STREAM_HOMOGRAPHY), self.warp)
         h01 = torch.from_numpy(homography).to(torch.float32)
-        # the network computes each view's validity mask itself (SPEC Part B 1.9): none is made here
+        # the network computes each view's validity mask itself (docs/protocol.md, Normalisation and the validity mask):
+        # none is made here
         warped, _ = warp_images(image0.unsqueeze(0), h01.unsqueeze(0), inside=False)
         photometric = rng_for(self.seed, epoch, index, STREAM_PHOTOMETRIC)
         image0 = self._augment(image0, photometric)

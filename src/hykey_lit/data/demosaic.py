@@ -1,11 +1,12 @@
 """4x4 snapshot-mosaic demosaicing with the reference geometry, and its inverse for writers.
 
-SPEC Part B 1.3 / Part C 3: sub-sample each band, shift it bilinearly onto the (0, 0) sensor site at full
+docs/protocol.md, Demosaicing; docs/decisions.md: sub-sample each band, shift it bilinearly onto the (0, 0) sensor site
+at full
 mosaic resolution (reflection padding, align_corners), then resize back to the small grid with
 align_corners=True. The shipped intrinsics were calibrated on exactly this output, including the small
 stretch that align_corners introduces, so the two steps are reproduced literally (a single composed sample
 would differ by up to a rounding of the interpolation where a resize tap straddles a grid knot). Values stay
-float (Part C 3: no cast back to integers).
+float (docs/decisions.md, Data: no cast back to integers).
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""``frame_log.csv``: per-frame HSI exposure (µs) and the raw robot end-effector pose (SPEC Part B 1.8)."""
+"""``frame_log.csv``: per-frame HSI exposure (µs) and the raw robot end-effector pose (docs/protocol.md, Dataset
+format)."""
 
 from __future__ import annotations
 

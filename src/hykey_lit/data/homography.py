@@ -1,4 +1,5 @@
-"""Random homographies, SuperPoint-style (SPEC Part B 2.1). The warps themselves live in ``hykey_lit.geometry``."""
+"""Random homographies, SuperPoint-style (docs/protocol.md, Training samples). The warps themselves live in
+``hykey_lit.geometry``."""
 
 from __future__ import annotations
 
@@ -53,7 +54,8 @@ def sample_homography(height: int, width: int, rng: np.random.Generator,
     """
     p = WARP_PRESETS[preset] if isinstance(preset, str) else preset
     amp_scale = 1.0
-    for _ in range(20):  # retry with weaker perspective if the transform degenerates (SPEC 2.1 step 7)
+    # retry with weaker perspective if the transform degenerates (docs/protocol.md, Training samples)
+    for _ in range(20):
         h = _sample_once(height, width, rng, p, amp_scale)
         if h is not None:
             return h

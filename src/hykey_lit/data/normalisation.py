@@ -1,4 +1,4 @@
-"""Per-band normalisation with 1st/99th-percentile statistics (SPEC Part B 1.5, Part C 4)."""
+"""Per-band normalisation with 1st/99th-percentile statistics (docs/protocol.md, Band statistics; docs/decisions.md)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ import torch
 from .bands import N_BANDS
 from .errors import SceneError
 
-DEFAULT_STATS = "band_stats.npz"  # package resource: the real camera's raw-count stats (SPEC Part B 1.5)
+# package resource: the real camera's raw-count stats (docs/protocol.md, Band statistics)
+DEFAULT_STATS = "band_stats.npz"
 
 
 @dataclass(frozen=True)
@@ -40,7 +41,7 @@ def load_band_stats(path: str | Path | None = None, radiometric: bool = False) -
 
     ``path=None`` uses the packaged raw-count stats of the real camera. Radiometrically calibrated data need
     reflectance stats: compute them with ``python -m hykey_lit.data.stats``. A missing file or key is an
-    error, never a silent per-image min-max (the reference's fallback, Part C 2).
+    error, never a silent per-image min-max (the reference's fallback; docs/decisions.md, Data).
     """
     key = "spectral_reflectance" if radiometric else "spectral_raw"
     if path is None:

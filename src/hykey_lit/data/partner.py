@@ -1,7 +1,7 @@
-"""Partner frame I2 for the epipolar term (SPEC Part B 2.2, decided anew here).
+"""Partner frame I2 for the epipolar term (docs/protocol.md, Training samples, decided anew here).
 
 The reference scores ~20 random candidates by a rotation/baseline heuristic with a per-worker curriculum,
-which makes results depend on worker count and persistence (SPEC Part B 8.5). hykey_lit draws the offset
+which makes results depend on worker count and persistence (docs/decisions.md). hykey_lit draws the offset
 uniformly from the multiples of ``stride`` up to ``max_offset``, earlier or later, among the frames that
 exist: the same stride and range as the reference's mature curriculum, deterministic per
 (seed, epoch, index), independent of workers. Evaluation uses the fixed step (``partner_offset``).

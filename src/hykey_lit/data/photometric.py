@@ -1,4 +1,4 @@
-"""Photometric augmentation for hyperspectral cubes (SPEC Part B 2.3), seeded per sample.
+"""Photometric augmentation for hyperspectral cubes (docs/protocol.md, Training samples), seeded per sample.
 
 kornia's augmentation modules draw from the global torch RNG, which breaks the (seed, epoch, index)
 reproducibility the data layer guarantees, and its colour jitter assumes RGB; the few point operations are
@@ -22,7 +22,7 @@ def photometric_augment(image: torch.Tensor, strength: float, rng: np.random.Gen
         rng: per-sample generator.
 
         dark_below: pixels whose band mean is below this (outside the field stop, warped-out borders) keep
-            their values: the reference's contrast blend lifts them above the validity threshold (SPEC B 8.9).
+            their values: the reference's contrast blend lifts them above the validity threshold (docs/protocol.md).
 
     Returns:
         (C, H, W) in [0, 1].

@@ -1,4 +1,4 @@
-"""Camera poses: ``hsi_poses.csv`` (camera-to-world, SPEC Part B 1.8) and relative poses."""
+"""Camera poses: ``hsi_poses.csv`` (camera-to-world, docs/protocol.md, Dataset format) and relative poses."""
 
 from __future__ import annotations
 
@@ -64,7 +64,7 @@ def write_poses(path: str | Path, poses: dict[int, np.ndarray]) -> None:
 
 
 def relative_pose(cam_to_world_a: np.ndarray, cam_to_world_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(R_ab, t_ab) with X_b = R_ab X_a + t_ab, from two camera-to-world poses (SPEC Part B 1.8)."""
+    """(R_ab, t_ab) with X_b = R_ab X_a + t_ab, from two camera-to-world poses (docs/protocol.md, Dataset format)."""
     r_a, c_a = cam_to_world_a[:3, :3], cam_to_world_a[:3, 3]
     r_b, c_b = cam_to_world_b[:3, :3], cam_to_world_b[:3, 3]
     return r_b.T @ r_a, r_b.T @ (c_a - c_b)

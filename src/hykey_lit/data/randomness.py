@@ -1,5 +1,5 @@
 """Seeding from (seed, epoch, index): each epoch draws new random variations, and a run is reproducible
-whatever the number of workers (SPEC Part C 2 fixes the reference's per-index, partly unseeded draws)."""
+whatever the number of workers (docs/decisions.md fixes the reference's per-index, partly unseeded draws)."""
 
 from __future__ import annotations
 

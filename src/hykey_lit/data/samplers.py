@@ -1,4 +1,4 @@
-"""Batch samplers: the half-and-half training mix (SPEC Part C 7) and a sharded evaluation order.
+"""Batch samplers: the half-and-half training mix (docs/decisions.md) and a sharded evaluation order.
 
 Both yield ``(index, epoch)`` keys so that datasets seed their random warps by epoch even inside persistent
 worker processes, and both split the work across distributed ranks themselves (disjoint samples per rank).

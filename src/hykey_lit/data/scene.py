@@ -1,4 +1,5 @@
-"""Scenes on disk: the robotic ex-vivo format (SPEC Part B 1) and the in-vivo format (Part C 6).
+"""Scenes on disk: the robotic ex-vivo format (docs/protocol.md, Dataset format) and the in-vivo format
+(docs/decisions.md).
 
 ``open_scene`` validates everything a user can get wrong when the scene is opened, and raises ``SceneError``
 naming the file and the problem; frames are read lazily afterwards, and a frame that turns out corrupt
@@ -160,7 +161,8 @@ class Scene:
         return torch.from_numpy(frame.astype(np.float32)).permute(2, 0, 1).contiguous()
 
     def _calibrate(self, cube: torch.Tensor, frame_id: int) -> torch.Tensor:
-        """Reflectance (I - D') / (W' - D') with references scaled by the exposure ratio (SPEC Part B 1.4)."""
+        """Reflectance (I - D') / (W' - D') with references scaled by the exposure ratio (docs/protocol.md, Radiometric
+        calibration)."""
         assert self.white is not None and self.dark is not None and self.exposures is not None
         if self._references is None:  # demosaic the references once per scene, not per sample
             self._references = (self._as_cube(load_frame(self.white.path, self.frame_shape)),

@@ -1,4 +1,4 @@
-"""Compute per-band normalisation stats for a dataset (SPEC Part C 4).
+"""Compute per-band normalisation stats for a dataset (docs/decisions.md).
 
     python -m hykey_lit.data.stats ROOT [ROOT ...] --out band_stats.npz [--radiometric]
 

@@ -20,7 +20,7 @@ def invert_homography(homography: Tensor) -> Tensor:
 
 
 def in_image(points: Tensor, height: int, width: int) -> Tensor:
-    """(..., 2) pixels -> (...) bool: inside [0, W-1] x [0, H-1] (SPEC Part B 5.2, 6.1)."""
+    """(..., 2) pixels -> (...) bool: inside [0, W-1] x [0, H-1] (docs/protocol.md, Losses and Metrics)."""
     x, y = points[..., 0], points[..., 1]
     return (x >= 0) & (x <= width - 1) & (y >= 0) & (y <= height - 1)
 

@@ -1,4 +1,4 @@
-"""Ground-truth correspondences between two keypoint sets under a homography (SPEC Part B 5.2), batched."""
+"""Ground-truth correspondences between two keypoint sets under a homography (docs/protocol.md, Losses), batched."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ class PlanarCorrespondences:
         distance_l1: (B, K0, K1) the L1 analogue (with gradient), for the reprojection loss.
         matches: (B, K0, K1) bool mutual nearest neighbours with distance < threshold.
         nn01: (B, K0) index of the inside point of view 1 nearest to each warped point of view 0, measured in
-            view 1 (SPEC Part B 5.2: ||k1_j - H k0_i||), for the reliability loss.
+            view 1 (docs/protocol.md, Losses: ||k1_j - H k0_i||), for the reliability loss.
         nn10: (B, K1) the inside point of view 0 nearest to each H^-1 k1_j, measured in view 0.
     """
 

@@ -43,7 +43,7 @@ class KeypointSet:
 
     def only_detected(self, nms_radius: float = 2.0) -> KeypointSet:
         """The detected part (the first block of points) with the local NMS run among the detections alone, as
-        DKD without random points would give (SPEC Part B 5.3: the epipolar term's keypoints of I0): a random
+        DKD without random points would give (docs/protocol.md, Losses: the epipolar term's keypoints of I0): a random
         point never suppresses a detection here."""
         k = int(self.detected[0].sum()) if self.detected.numel() else 0
         part = self._map(lambda v: v[:, :k])
@@ -64,7 +64,8 @@ def _valid_at(valid: Tensor, points: Tensor) -> Tensor:
 def local_nms(points: Tensor, scores: Tensor, valid: Tensor, radius: float = 2.0) -> Tensor:
     """Suppress points with a stronger valid neighbour closer than ``radius`` px (ties: the lower index wins).
 
-    Batched replacement for the reference's anchor-based loop (SPEC Part B 4.5); returns the new valid mask.
+    Batched replacement for the reference's anchor-based loop (docs/protocol.md, Keypoint detection (DKD));
+    returns the new valid mask.
     """
     k = points.shape[1]
     d = torch.cdist(points.detach().float(), points.detach().float())
@@ -79,7 +80,8 @@ def local_nms(points: Tensor, scores: Tensor, valid: Tensor, radius: float = 2.0
 def training_keypoints(outputs: dict[str, Tensor], top_k: int, random_points: int, radius: int = 2,
                        temperature: float = 0.1, generator: torch.Generator | None = None,
                        nms_radius: float = 2.0) -> KeypointSet:
-    """Detections (top-k DKD) and ``random_points`` uniform random points per image (SPEC Part B 4, training).
+    """Detections (top-k DKD) and ``random_points`` uniform random points per image (docs/protocol.md, Keypoint
+    detection (DKD), training).
 
     Unlike the reference, points on invalid pixels are dropped even if that drops all of them, and random
     points on invalid pixels too (their descriptors are zero vectors).

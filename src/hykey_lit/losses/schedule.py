@@ -1,4 +1,4 @@
-"""The epipolar weight over training (SPEC Part C 1): off for ``warmup_epochs``, then on, optionally ramped."""
+"""The epipolar weight over training (docs/decisions.md): off for ``warmup_epochs``, then on, optionally ramped."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The five HyKey loss terms (SPEC Part B 5.3, with the Part C fixes), each batched over images with masks.
+"""The five HyKey loss terms (docs/protocol.md, Losses, with the fixes of docs/decisions.md), each batched over images
+with masks.
 
 Each term is a small module with a ``name`` that maps a ``LossContext`` to a scalar.
 """
@@ -27,7 +28,7 @@ def huber(x: Tensor, delta: float) -> Tensor:
 
 class DispersityPeakLoss(nn.Module):
     """L_pk: confidence-weighted mean dispersity of each view's detections (scores and dispersities of the
-    same keypoints, SPEC Part C 2), averaged over the two views of the planar pair."""
+    same keypoints, docs/decisions.md), averaged over the two views of the planar pair."""
 
     name = "pk"
 
@@ -70,7 +71,7 @@ class ReliabilityLoss(nn.Module):
     """L_rel: a keypoint whose descriptor is unlike its nearest neighbour's in the other view should score
     low in both views; sparse, nearest-keypoint version of ALIKE's reliability loss (T = 0.1).
 
-    The other view's score map is read at the warped positions with those positions detached (SPEC Part B
+    The other view's score map is read at the warped positions with those positions detached (docs/protocol.md
     5.2): the term is about score confidence, and moving keypoints is the reprojection loss's job."""
 
     name = "rel"
@@ -123,7 +124,7 @@ class EpipolarLoss(nn.Module):
     P = softmax(D0 D2^T / tau) over all candidate keypoints; per-pair pixel Sampson distance from the
     ground-truth fundamental matrix (kornia), capped at ``max_px`` and at its (detached) ``clip_quantile``;
     Huber(``huber_px``); per-anchor expected cost; the worst ``trim`` of anchors dropped; both directions.
-    Keypoint positions are detached: the gradient reaches the descriptors only (SPEC Part B 5.3).
+    Keypoint positions are detached: the gradient reaches the descriptors only (docs/protocol.md, Losses).
     """
 
     name = "epi"

@@ -1,10 +1,10 @@
-"""Areas under curves: metric versus pixel threshold (SPEC Part C 5), and the two pose AUCs.
+"""Areas under curves: metric versus pixel threshold (docs/decisions.md), and the two pose AUCs.
 
 - ``threshold_auc``: the paper's planar AUC, trapezoid under metric(tau) over tau_1..tau_n / (tau_n - tau_1).
 - ``error_auc``: the AUC that SuperGlue, LightGlue and glue-factory report for pose and homography errors (their
   ``pose_auc``): the area under the recall curve drawn through the sorted errors, points (0, 0) and
   (e_(k), k / n), flat from the largest error below tau to tau, divided by tau.
-- ``pose_auc_1deg``: the reference code's pose AUC (SPEC Part B 6.2): the success curve sampled at 0, 1, ...,
+- ``pose_auc_1deg``: the reference code's pose AUC (docs/protocol.md, Metrics): the success curve sampled at 0, 1, ...,
   tau degrees, trapezoid, divided by tau. It moves every error to the next whole degree minus 0.5, so an error
   of 0.1 deg scores 90% at tau = 5.
 """

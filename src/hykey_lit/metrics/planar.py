@@ -1,5 +1,6 @@
 """Planar (synthetic homography) metrics: repeatability, matching score, MMA and MHA per threshold, their AUC
-(SPEC Part B 6.1 with Part C 5: no diagonal hack in repeatability, AUC as trapezoid / threshold span), and the
+(docs/protocol.md, Metrics; docs/decisions.md: no diagonal hack in repeatability, AUC as trapezoid / threshold
+span), and the
 AUC of the mean corner error that HPatches evaluations report.
 
 Everything up to the matched keypoints runs on the keypoints' device in float32; only the matches go to the

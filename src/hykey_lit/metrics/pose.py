@@ -1,4 +1,4 @@
-"""Relative pose from matches and its error (SPEC Part B 6.2, Part C 5): essential matrix by OpenCV's
+"""Relative pose from matches and its error (docs/protocol.md, Metrics; docs/decisions.md): essential matrix by OpenCV's
 USAC_MAGSAC on normalised coordinates, recoverPose, error max(R_err, folded t_err); a failure is 180 deg."""
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ def pair_pose_error(m0: np.ndarray, m2: np.ndarray, k0: np.ndarray, k2: np.ndarr
 
 class PoseMetrics(Metric):
     """Per threshold tau: ``maa@tau``, the fraction of all pairs (failures included) with error <= tau (the
-    paper's mAA, SPEC Part B 6.2 ``pose_S``); ``auc_exact@tau``, the AUC that SuperGlue, LightGlue and
+    paper's mAA, docs/protocol.md, Metrics ``pose_S``); ``auc_exact@tau``, the AUC that SuperGlue, LightGlue and
     glue-factory report; ``auc_1deg@tau``, the reference code's 1-degree trapezoid (see ``metrics.auc``).
     With no pairs every value is NaN: no pairs is not 0%."""
 

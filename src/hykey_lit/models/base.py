@@ -49,7 +49,7 @@ class DenseKeypointNet(nn.Module):
 
     def pad_and_mask(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """The input zero-padded at the bottom/right to a multiple of ``pad_multiple``, and the (B, 1, H, W)
-        validity mask of the unpadded input (SPEC Part B 1.9, 3.1)."""
+        validity mask of the unpadded input (docs/protocol.md, Normalisation and the validity mask; Network)."""
         h, w = x.shape[-2:]
         # of the cube's bands, whatever the network sees (a camera frame stacked after them included)
         valid = intensity_mask(x[:, :N_BANDS], self.mask_min, self.mask_max)
@@ -69,7 +69,8 @@ class DenseKeypointNet(nn.Module):
 
     def forward(self, x: Tensor, sparse_descriptors: bool = False) -> dict[str, Tensor]:
         """``scores`` (B, 1, H, W) in [0, 1], ``descriptors`` (B, D, H, W) unit norm, both zero where
-        ``valid`` (B, 1, H, W) is False (SPEC Part B 1.9). ``sparse_descriptors`` is accepted for HyKeyNet's
+        ``valid`` (B, 1, H, W) is False (docs/protocol.md, Normalisation and the validity mask).
+        ``sparse_descriptors`` is accepted for HyKeyNet's
         interface; these networks always return the dense map."""
         self._check_input(x)
         padded, valid = self.pad_and_mask(x)

@@ -1,4 +1,5 @@
-"""Differentiable keypoint detection (ALIKE/ALIKED style), batched over images (SPEC Part B 4).
+"""Differentiable keypoint detection (ALIKE/ALIKED style), batched over images (docs/protocol.md, Keypoint detection
+(DKD)).
 
 Written here rather than taken from kornia because kornia's ``DKD`` loops over images in Python, unfolds the
 whole score map into (H * W) x 25 patches although only top-k windows are used, and uses a different NMS and
@@ -77,7 +78,7 @@ def simple_nms(scores: Tensor, radius: int, iterations: int = 2) -> Tensor:
 
 
 def pixels_to_grid(points: Tensor, height: int, width: int) -> Tensor:
-    """(..., 2) pixel (x, y) -> normalised [-1, 1] with the align-corners convention (SPEC Part B)."""
+    """(..., 2) pixel (x, y) -> normalised [-1, 1] with the align-corners convention (docs/protocol.md)."""
     scale = points.new_tensor([2.0 / max(width - 1, 1), 2.0 / max(height - 1, 1)])
     return points * scale - 1.0
 
@@ -111,7 +112,8 @@ def sample_descriptors(descriptor_map: Tensor | HeadDescriptorField, points: Ten
 
 
 def zero_border(scores: Tensor, radius: int) -> Tensor:
-    """Zero r + 1 rows/columns at the top/left and r at the bottom/right (ALIKE's border, SPEC Part B 4)."""
+    """Zero r + 1 rows/columns at the top/left and r at the bottom/right (ALIKE's border, docs/protocol.md, Keypoint
+    detection (DKD))."""
     h, w = scores.shape[-2:]
     rows = torch.arange(h, device=scores.device).view(h, 1)
     cols = torch.arange(w, device=scores.device).view(1, w)

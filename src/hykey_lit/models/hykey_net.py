@@ -1,4 +1,4 @@
-"""HyKeyNet: the HyKey 3D-2D network, layer for layer as SPEC Part B 3."""
+"""HyKeyNet: the HyKey 3D-2D network, layer for layer as docs/protocol.md (Network) states."""
 
 from __future__ import annotations
 
@@ -55,7 +55,8 @@ class HyKeyNet(DenseKeypointNet):
         radius: DKD radius (paper 2).
         temperature: DKD soft-argmax temperature (paper 0.1).
         top_k: default keypoints per image for ``detect``.
-        mask_min, mask_max: bounds of the intensity validity mask (SPEC Part B 1.9).
+        mask_min, mask_max: bounds of the intensity validity mask (docs/protocol.md, Normalisation and the validity
+        mask).
         implementation: ``"auto"`` (default): the hand-written CPU kernels (``hykey_lit.cpu_backend``) for CPU
             tensors, these layers as written (cuDNN, ``torch.compile``) on any other device; ``"plain"``: always
             these layers; ``"cpu"``: always the CPU kernels. Same parameters and outputs (to float rounding), so a
@@ -112,7 +113,8 @@ class HyKeyNet(DenseKeypointNet):
         self._implementation = value
 
     def reset_parameters(self) -> None:
-        """Kaiming-normal (fan_out, ReLU) convolutions, zero biases, BN weight 1 / bias 0 (SPEC Part B 3.8)."""
+        """Kaiming-normal (fan_out, ReLU) convolutions, zero biases, BN weight 1 / bias 0 (docs/protocol.md,
+        Network)."""
         for module in self.modules():
             if isinstance(module, (nn.Conv2d, nn.Conv3d)):
                 nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")

@@ -1,4 +1,4 @@
-"""The input-intensity validity mask (SPEC Part B 1.9)."""
+"""The input-intensity validity mask (docs/protocol.md, Normalisation and the validity mask)."""
 
 from __future__ import annotations
 

@@ -32,7 +32,7 @@ from .trajectories import handheld_path, hemisphere_sweep, trocar_path
 # content has 6 mm and 2.3 mm mottling (tissue.MOTTLE), highlights have 0.4 of their former strength
 # (render.Lighting): pose is measurable on the demo cubes (docs/expected_numbers.md, "The demo benchmark").
 GENERATOR_VERSION = 4
-# The real camera's raw 99th percentiles per band (SPEC Part B 1.5): exposure is set to land near them.
+# The real camera's raw 99th percentiles per band (docs/protocol.md, Band statistics): exposure lands near them.
 REAL_RAW_HI = RAW_P99_COUNTS
 ILLUMINANTS = {"lap": "kinoton_75p_xenon", "surg": "cie_led_b3"}
 

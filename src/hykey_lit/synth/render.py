@@ -20,7 +20,7 @@ from ..data.writers import quantise_counts
 from .spectra import band_integrals, load_tables
 from .surface import HeightMap, ray_cast
 
-DARK_LEVEL = DARK_COUNTS  # the real camera's 1st percentile is 10-13 counts (SPEC Part B 1.5)
+DARK_LEVEL = DARK_COUNTS  # the real camera's 1st percentile is 10-13 counts (docs/protocol.md, Band statistics)
 READ_NOISE = 1.2  # counts
 ELECTRONS_PER_COUNT = 6.0
 

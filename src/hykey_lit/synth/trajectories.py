@@ -1,4 +1,4 @@
-"""Camera paths of the robotic dataset (SPEC Part A): hemispherical sweeps at two distances and a trocar
+"""Camera paths of the robotic dataset (the paper): hemispherical sweeps at two distances and a trocar
 (remote centre of motion) trajectory; and a hand-held path for in-vivo scenes. Poses are camera-to-world
 4x4 matrices with OpenCV camera axes (x right, y down, z forward), world z up, metres."""
 

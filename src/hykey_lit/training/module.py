@@ -390,7 +390,7 @@ class HyKeyLitModule(L.LightningModule):
         parts = [values[f"{stage}/planar/{k}@3"] for k in ("rep", "ms", "mma", "mha")]
         if pose.update_count:  # no real pairs: no pose numbers (not 0%)
             values.update({f"{stage}/pose/{k}": float(v) for k, v in pose.compute().items()})
-            parts.append(values[f"{stage}/pose/maa@10"])  # failures count as failures (SPEC Part C 2)
+            parts.append(values[f"{stage}/pose/maa@10"])  # failures count as failures (docs/decisions.md)
         values[f"{stage}/score"] = float(np.mean(parts))
         self.log_dict(values, sync_dist=False)
         planar.reset()
