@@ -7,6 +7,7 @@ from pathlib import Path
 import cv2
 import pytest
 
+from hykey_lit.config_checks import ConfigError
 from hykey_lit.infer import main as infer_main
 
 
@@ -29,5 +30,5 @@ def test_infer_writes_a_figure_with_drawn_matches(tiny_data: dict, tmp_path: Pat
 
 def test_infer_rejects_an_index_outside_the_scene(tiny_data: dict, tmp_path: Path) -> None:
     scene = sorted(Path(tiny_data["robotic"]).glob("K1_*"))[0]
-    with pytest.raises(IndexError, match="outside the scene"):
+    with pytest.raises(ConfigError, match="--index 999: the scene .* has frames 0 to"):
         infer_main(["--detector", "orb", "--scene", str(scene), "--index", "999", "--out", str(tmp_path / "x.png")])

@@ -154,4 +154,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    main()
+    from .cli import run_command
+
+    run_command(main)

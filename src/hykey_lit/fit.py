@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from lightning.fabric.utilities.exceptions import MisconfigurationException
 from lightning.pytorch import Trainer
 from lightning.pytorch.accelerators import CPUAccelerator
 from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, ModelCheckpoint
@@ -44,7 +45,7 @@ def packaged_config(name: str) -> str:
     """Path of a packaged config (``demo``, ``paper``, ``tiny``); other names are returned unchanged."""
     stem = name[:-5] if name.endswith(".yaml") else name
     candidate = resources.files("hykey_lit.configs").joinpath(f"{stem}.yaml")
-    return str(candidate) if not Path(name).exists() and candidate.is_file() else name
+    return str(candidate) if not Path(name).is_file() and candidate.is_file() else name
 
 
 def wandb_mode() -> str:
@@ -101,6 +102,18 @@ def _reads_camera_frames(kind: str) -> bool:
         return False
 
 
+def run_folder(runs_dir: str | Path, run_name: str) -> Path:
+    """``<runs_dir>/<run_name>``; a name that leaves ``runs_dir`` (``../x``, an absolute path) is refused: ``fit
+    --overwrite`` deletes that folder."""
+    runs, name = Path(runs_dir), str(run_name)
+    folder = runs / name
+    if not name or Path(name).is_absolute() or not folder.resolve().is_relative_to(runs.resolve()) \
+            or folder.resolve() == runs.resolve():
+        raise ConfigError(f"run_name: {name!r} is not a folder name inside runs_dir {runs_dir} (no '..', no "
+                          "absolute path)")
+    return folder
+
+
 class HyKeyCLI(LightningCLI):
     """LightningCLI with run folders, W&B + CSV loggers and the checkpoint callbacks built in.
 
@@ -151,7 +164,7 @@ class HyKeyCLI(LightningCLI):
 
     @property
     def run_dir(self) -> Path:
-        return Path(self.config["runs_dir"]) / self.config["run_name"]
+        return run_folder(self.config["runs_dir"], self.config["run_name"])
 
     def instantiate_trainer(self, **kwargs: Any) -> Trainer:
         run_dir = self.run_dir
@@ -297,6 +310,8 @@ def run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None = None
                        extra_callbacks=callbacks)
     except (ConfigError, CheckpointError) as err:  # a setting that cannot be meant, a bad model.init_from: one line
         raise SystemExit(f"error: {err}") from None
+    except MisconfigurationException as err:  # Lightning's own check of a trainer or callback setting
+        raise SystemExit(f"error: {' '.join(str(err).split())}") from None
     run_dir = cli.run_dir
     config = json.loads(json.dumps(cli.config.as_dict(), default=str))
     outcome = FitOutcome(run_dir=run_dir, config=config)
@@ -328,6 +343,9 @@ def run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None = None
             outcome.best_val_score = float(score) if score is not None else None
         if cli.config["test"] and not cli.trainer.fast_dev_run:
             best = outcome.best_checkpoint
+            if not best and cli.trainer.global_step == 0 and announce:
+                print("notice: no training step ran (trainer.max_epochs 0?): the test below scores the initial, "
+                      "untrained weights")
             cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best, verbose=announce)
             results = getattr(cli.model, "test_results", None)
             if results:
@@ -357,9 +375,16 @@ def main(args: list[str] | None = None) -> dict[str, float] | None:
     return run_fit(list(sys.argv[1:] if args is None else args)).test_results
 
 
-if __name__ == "__main__":
+def cli() -> None:
+    """``python -m hykey_lit.fit`` and ``hykey-fit``: ``main`` inside the error boundary (``hykey_lit.cli``)."""
+    from .cli import run_command
+
     try:
-        main()
+        run_command(lambda: main() and None)
     except KeyboardInterrupt:
         print("\ninterrupted: resume with --ckpt_path last", file=sys.stderr)
         sys.exit(130)
+
+
+if __name__ == "__main__":
+    cli()

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .config_checks import positive_int
+from .config_checks import ConfigError, positive_int
 from .data import PairDataset, open_scene
 from .evaluation import make_detector
 from .geometry import fundamental_from_pose, sampson_distance, warp_points
@@ -34,7 +34,7 @@ def infer_pair(detector: Any, scene_dir: str | Path, index: int, pair: str = "pl
     stats = band_stats if band_stats is not None else getattr(detector, "band_stats", None)
     scene = open_scene(scene_dir, check_values=False, band_stats=stats)
     if not 0 <= index < len(scene):
-        raise IndexError(f"--index {index} is outside the scene's {len(scene)} frames")
+        raise ConfigError(f"--index {index}: the scene {scene.name} has frames 0 to {len(scene) - 1}")
     real = pair == "real"
     dataset = PairDataset([scene], source=scene.kind, with_partner=real, warp="paper", augment_strength=0.0,
                           partner_offset=step, seed=43, stack_rgb=getattr(detector, "stack_rgb", False))
@@ -67,6 +67,16 @@ def infer_pair(detector: Any, scene_dir: str | Path, index: int, pair: str = "pl
     return {"keypoints0": len(p0["keypoints"]), "keypoints1": len(p1["keypoints"]), "matches": len(m), **numbers}
 
 
+def check_image_path(out: str | Path) -> None:
+    """A figure path matplotlib can write, in a folder that exists or can be made (before any work)."""
+    from matplotlib.figure import Figure
+
+    kinds = Figure().canvas.get_supported_filetypes()
+    suffix = Path(out).suffix.lower().lstrip(".")
+    if suffix not in kinds:
+        raise ConfigError(f"--out {out}: not an image type matplotlib writes (one of {', '.join(sorted(kinds))})")
+
+
 def main(argv: list[str] | None = None) -> dict[str, float]:
     parser = argparse.ArgumentParser(prog="python -m hykey_lit.infer", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -84,6 +94,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--out", default="matches.png")
     args = parser.parse_args(argv)
+    check_image_path(args.out)
     try:
         detector = make_detector(args.checkpoint or args.detector, args.top_k, args.device)
     except CheckpointError as err:
@@ -93,4 +104,6 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
 
 
 if __name__ == "__main__":
-    main()
+    from .cli import run_command
+
+    run_command(main)

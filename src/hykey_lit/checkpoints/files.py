@@ -16,16 +16,13 @@ from typing import Any, Literal
 import torch
 from torch import nn
 
+from .errors import CheckpointError
 from .pickle_guard import RefusedGlobal, contains_stand_ins, guarded_load
 from .reference import is_reference_state, network_args, reference_to_hykey
 
 Layout = Literal["hykey_lit", "reference"]
 # the release's monitor in a file name: ``.../mean=0.6123.ckpt``; fit's: ``epoch003-score0.6851.ckpt``
 _MONITOR_IN_NAME = (re.compile(r"mean=(-?\d+(?:\.\d+)?)\.ckpt$"), re.compile(r"score(-?\d+(?:\.\d+)?)\.ckpt$"))
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be used; the message names the file and what is wrong."""
 
 
 def find_checkpoint(path: str | Path) -> Path:

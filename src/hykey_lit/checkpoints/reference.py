@@ -16,6 +16,8 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from .errors import CheckpointError
+
 REFERENCE_PREFIX = "encoder_blocks."
 _UNIT = re.compile(r"^encoder_blocks\.(\d+)\.blocks\.(\d+)\.conv\.([01])\.(.+)$")
 _HEAD = {"conv_head.0.": "head_conv.", "conv_head.1.": "head_bn.", "conv_head.3.": "out_conv."}
@@ -80,8 +82,6 @@ def widths_from_state(state: dict[str, Tensor]) -> dict[str, Any]:
 def network_args(state: dict[str, Tensor], hparams: dict[str, Any], path: Path) -> dict[str, Any]:
     """HyKeyNet's arguments for a released file: the shapes, checked against ``hyper_parameters`` where it
     states the widths (a disagreement means the file was edited: refused with both values)."""
-    from .files import CheckpointError
-
     args = widths_from_state(state)
     stated = {"c1": args["channels"][0], "c2": args["channels"][1], "c3": args["channels"][2], "dim": args["dim"],
               "num_blocks": args["units_per_stage"]}

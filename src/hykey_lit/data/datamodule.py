@@ -138,6 +138,8 @@ class HyKeyDataModule(L.LightningDataModule):
         if key not in self._scenes:
             self.prepare_data()
             root = self.roots[source]
+            if not root.is_dir():
+                raise SceneError(root, f"the {source} dataset root is not a folder (data.{source}_root)")
             names = read_splits(root, self.hparams.splits_dir, needed=split)[split]
             stats = self.band_stats()
             kind = "robotic" if source == "robotic" else "invivo"

@@ -32,7 +32,7 @@ from ..metrics.threads import cpu_pool
 from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 from .correspondence import exact_match_precision_recall
 
-CACHE_VERSION = 2  # 2: keyed on the data's files too
+CACHE_VERSION = 3  # 2: keyed on the data's files too; 3: their content and the band stats file's
 
 
 @dataclass(frozen=True)
@@ -63,27 +63,55 @@ def dataset_roots(root: str | Path) -> dict[str, str]:
 
 
 def data_fingerprint(root: str | Path) -> str:
-    """A digest of every file under the dataset root(s): relative path, size and modification time. A frame
-    rewritten in place (same name) changes it, so the cache never serves predictions of other data."""
+    """A digest of every file under the dataset root(s): relative path, size, modification time and the first
+    and last 4 kB of its content. A frame rewritten in place (same name, even the same size and time) changes
+    it, so the cache never serves predictions of other data. A symlink loop or an unreadable entry is the
+    ``SceneError`` naming it."""
     digest = hashlib.sha1()
+    seen: set[str] = set()  # real paths of the folders read: a folder linking to itself is read once
     for base in sorted(dataset_roots(root).values()):
         stack = [Path(base)]
         while stack:
             folder = stack.pop()
-            with os.scandir(folder) as entries:
-                for entry in sorted(entries, key=lambda e: e.name):
+            real = os.path.realpath(folder)
+            if real in seen:
+                continue
+            seen.add(real)
+            try:
+                with os.scandir(folder) as entries:
+                    listed = sorted(entries, key=lambda e: e.name)
+                for entry in listed:
                     if entry.is_dir(follow_symlinks=True):
                         stack.append(Path(entry.path))
                     else:
-                        info = entry.stat()
-                        name = os.path.relpath(entry.path, base)
-                        digest.update(f"{name}|{info.st_size}|{info.st_mtime_ns}\n".encode())
+                        digest.update(_file_print(Path(entry.path), os.path.relpath(entry.path, base)))
+            except OSError as err:
+                where = Path(err.filename) if err.filename else folder
+                raise SceneError(where, f"cannot be read ({err.strerror or err}; a symlink loop?)") from err
     return digest.hexdigest()[:16]
 
 
+def _file_print(path: Path, name: str) -> bytes:
+    info = path.stat()
+    with open(path, "rb") as f:
+        head = f.read(4096)
+        if info.st_size > 8192:
+            f.seek(-4096, os.SEEK_END)
+        tail = f.read(4096)
+    content = hashlib.sha1(head + tail).hexdigest()
+    return f"{name}|{info.st_size}|{info.st_mtime_ns}|{content}\n".encode()
+
+
 def _cache_key(identity: dict[str, Any], config: EvalConfig) -> str:
+    """Every input of a prediction: the detector, the config, the data's files and a band stats file's content
+    (one outside the dataset, ``--band-stats``, can be rewritten under the same name)."""
+    stats = None
+    if config.band_stats is not None and Path(config.band_stats).is_file():
+        # the arrays, not the file's bytes: an .npz written anew holds the time of writing
+        with np.load(config.band_stats) as data:
+            stats = hashlib.sha1(b"".join(k.encode() + data[k].tobytes() for k in sorted(data.files))).hexdigest()
     blob = json.dumps({"detector": identity, "config": asdict(config), "version": CACHE_VERSION,
-                       "data": data_fingerprint(config.data)}, sort_keys=True)
+                       "data": data_fingerprint(config.data), "band_stats": stats}, sort_keys=True)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 

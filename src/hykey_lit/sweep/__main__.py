@@ -181,6 +181,8 @@ def _main(argv: list[str] | None = None) -> int:
         work(spec, args.scale, args.storage, sets, args.max_trials)
         return 0
     # run: every cell's config is checked before anything is queued or run
+    if args.workers < 1:
+        raise SystemExit(f"error: --workers {args.workers}: at least 1 worker runs the trials")
     problems = config_problems(spec, args.scale, sets)
     if problems:
         print("error: " + "\n       ".join(problems), file=sys.stderr)
@@ -201,4 +203,6 @@ def _main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from ..cli import run_command
+
+    run_command(main)

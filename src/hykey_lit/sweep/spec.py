@@ -184,6 +184,8 @@ def load_spec(path: str | Path) -> SweepSpec:
     metric = str(raw["metric"])
     if metric != "val/score" and not metric.startswith("test/"):
         raise _fail(path, f"metric {metric!r}: 'val/score' (best validation score) or a test metric 'test/...'")
+    if metric != "val/score":
+        _check_logged(path, "metric", metric)
     scales = _overrides(path, "scales", raw.get("scales"))
     for s, v in scales.items():
         if s not in SCALES:
@@ -227,9 +229,12 @@ def load_spec(path: str | Path) -> SweepSpec:
                     raise _fail(path, f"search.{key}: categorical needs 'choices'")
                 params.append(Param(key, "categorical", choices=tuple(p["choices"])))
             else:
-                if "low" not in p or "high" not in p or not float(p["low"]) < float(p["high"]):
-                    raise _fail(path, f"search.{key}: needs low < high")
-                params.append(Param(key, p["type"], float(p["low"]), float(p["high"]), bool(p.get("log", False))))
+                if "low" not in p or "high" not in p:
+                    raise _fail(path, f"search.{key}: needs low and high")
+                low, high = (_number(path, f"search.{key}.{end}", p[end]) for end in ("low", "high"))
+                if not low < high:
+                    raise _fail(path, f"search.{key}: needs low < high, got {low:g} and {high:g}")
+                params.append(Param(key, p["type"], low, high, bool(p.get("log", False))))
 
     budget = _mapping(path, "budget", raw.get("budget"))
     trials = _integer(path, "budget.trials", budget.get("trials", len(cells) if cells else 20))
@@ -268,6 +273,32 @@ def load_spec(path: str | Path) -> SweepSpec:
     ).expanded(replicates, None)
 
 
+def _number(path: Path, key: str, value: Any) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise _fail(path, f"{key}: {value!r} is not a number") from None
+
+
+def logged_test_metrics() -> set[str]:
+    """Every ``test/...`` key a run logs (the planar and pose metric classes' keys and the score)."""
+    from ..metrics import CORNER_THRESHOLDS, POSE_THRESHOLDS, THRESHOLDS
+
+    planar = {f"{k}@{t:g}" for k in ("rep", "ms", "mma", "mha") for t in THRESHOLDS}
+    planar |= {f"{k}_auc" for k in ("rep", "ms", "mma", "mha")} | {f"h_auc@{t:g}" for t in CORNER_THRESHOLDS}
+    planar |= {"pairs", "matches_per_pair"}
+    pose = {f"{k}@{t:g}" for k in ("maa", "auc_exact", "auc_1deg") for t in POSE_THRESHOLDS} | {"pairs", "failures"}
+    return {f"test/planar/{k}" for k in planar} | {f"test/pose/{k}" for k in pose} | {"test/score"}
+
+
+def _check_logged(path: Path, where: str, key: str) -> None:
+    """A metric key must be one the runs log: found before any trial trains, not after."""
+    known = logged_test_metrics()
+    if key not in known:
+        close = sorted(k for k in known if k.split("@")[0] == key.split("@")[0]) or sorted(known)[:6]
+        raise _fail(path, f"{where}: no run logs {key!r}; close to it: {', '.join(close)}")
+
+
 def _report_metric(path: Path, entry: Any) -> ReportMetric:
     """A catalogue label (``mAA@10``) or a mapping {label, key, scale}."""
     if isinstance(entry, str):
@@ -277,7 +308,9 @@ def _report_metric(path: Path, entry: Any) -> ReportMetric:
         return METRIC_CATALOGUE[entry]
     if not isinstance(entry, dict) or "key" not in entry or "label" not in entry:
         raise _fail(path, f"report.metrics: {entry!r} needs a label and a key (or is a catalogue label)")
-    return ReportMetric(str(entry["label"]), str(entry["key"]), float(entry.get("scale", 1.0)))
+    _check_logged(path, "report.metrics", str(entry["key"]))
+    return ReportMetric(str(entry["label"]), str(entry["key"]), _number(path, "report.metrics.scale",
+                                                                       entry.get("scale", 1.0)))
 
 
 def _mapping(path: Path, key: str, value: Any) -> dict[str, Any]:

@@ -1,0 +1,160 @@
+"""Every refusal is one line from every command: exit status 2, the file or key named, no traceback
+(``hykey_lit.cli.run_command``, the boundary each ``python -m hykey_lit.<command>`` runs inside)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import write_dataset
+from hykey_lit.cli import run_command
+
+
+def _refusal(main: Callable[[list[str]], object], argv: list[str], capsys: pytest.CaptureFixture,
+             monkeypatch: pytest.MonkeyPatch) -> str:
+    """Run ``main(argv)`` inside the boundary; the one line it printed (asserting status 2)."""
+    monkeypatch.setattr(sys, "argv", ["prog", *argv])
+    with pytest.raises(SystemExit) as stop:
+        run_command(lambda: main(argv))
+    err = capsys.readouterr().err.strip().splitlines()
+    assert stop.value.code == 2, err
+    lines = [line for line in err if line.startswith("error:")]
+    assert len(lines) == 1 and "Traceback" not in "\n".join(err), err
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = write_dataset(tmp_path_factory.mktemp("refusals") / "robotic")
+    return root
+
+
+@pytest.fixture(scope="module")
+def nan_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = write_dataset(tmp_path_factory.mktemp("nan") / "robotic")
+    frame = sorted(root.glob("K3_*"))[0] / "HSI" / "00000003.npy"
+    mosaic = np.load(frame).astype(np.float32)
+    mosaic[5, 7] = np.nan
+    np.save(frame, mosaic)
+    return root
+
+
+def _fit(data: Path, runs: Path, *extra: str) -> list[str]:
+    return ["--config", "tiny", "--runs_dir", str(runs), "--wandb.enabled", "false", "--data.robotic_root",
+            str(data), "--data.partner_stride", "1", "--data.eval_partner_offset", "1", *extra]
+
+
+FIT_CASES = {
+    "NaN frame": (None, r"error: K3_\S+/HSI/00000003.npy: 1 NaN or infinite values"),
+    "missing data root": (("--data.robotic_root", "/nonexistent/robotic"),
+                          r"error: /nonexistent/robotic: the robotic dataset root is not a folder"),
+    "missing band stats": (("--data.band_stats", "/nonexistent.npz"),
+                           r"error: /nonexistent.npz: unreadable band stats"),
+    "negative epochs": (("--trainer.max_epochs", "-5"), r"error: .*max_epochs"),
+    "negative top k": (("--checkpoint.save_top_k", "-5"), r"error: .*save_top_k"),
+    "run name outside runs_dir": (("--run_name", "../victim", "--overwrite", "true"),
+                                  r"error: run_name: '../victim' is not a folder name inside runs_dir"),
+}
+
+
+@pytest.mark.parametrize("case", list(FIT_CASES))
+def test_fit_refusals_are_one_line(case: str, data: Path, nan_data: Path, tmp_path: Path,
+                                   capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
+    from hykey_lit.fit import main
+
+    extra, pattern = FIT_CASES[case]
+    root = nan_data if extra is None else data
+    (tmp_path / "victim").mkdir()
+    (tmp_path / "victim" / "keep.txt").write_text("not a run")
+    line = _refusal(main, _fit(root, tmp_path / "runs", *(extra or ())), capsys, monkeypatch)
+    assert __import__("re").search(pattern, line), line
+    assert (tmp_path / "victim" / "keep.txt").exists()  # nothing outside runs_dir was touched
+
+
+def test_infer_refusals_are_one_line(data: Path, tmp_path: Path, capsys: pytest.CaptureFixture,
+                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    from hykey_lit.infer import main
+
+    scene = str(sorted(data.glob("K1_*"))[0])
+    invivo = write_dataset(tmp_path / "invivo", robotic=False)
+    out = str(tmp_path / "x.png")
+    for argv, expected in (
+        (["--detector", "orb", "--scene", scene, "--index", "999", "--out", out], "--index 999: the scene"),
+        (["--detector", "orb", "--scene", scene, "--index", "-1", "--out", out], "--index -1: the scene"),
+        (["--detector", "orb", "--scene", "/nonexistent", "--out", out], "nonexistent: scene folder not found"),
+        (["--detector", "orb", "--scene", str(sorted(invivo.glob("P1_*"))[0]), "--pair", "real", "--out", out],
+         "pairs with a second view need poses"),
+        (["--detector", "orb", "--scene", scene, "--out", str(tmp_path / "x.xyz")], "x.xyz: not an image type"),
+    ):
+        assert expected in _refusal(main, argv, capsys, monkeypatch), argv
+
+
+def test_evaluate_and_export_refusals_are_one_line(data: Path, tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    from hykey_lit.evaluate import main as evaluate
+    from hykey_lit.export import main as export
+
+    blocker = tmp_path / "file"
+    blocker.write_text("a file where a folder should be")
+    line = _refusal(evaluate, ["--detector", "orb", "--data", str(data), "--step", "1", "--out",
+                               str(blocker / "eval"), "--no-figures"], capsys, monkeypatch)
+    assert str(blocker) in line and "Not a directory" in line
+    line = _refusal(export, [str(tmp_path / "none.ckpt"), "--to", "reference", str(tmp_path / "o.ckpt")], capsys,
+                    monkeypatch)
+    assert "none.ckpt: no such checkpoint file or folder" in line
+
+
+def test_a_command_line_refusal_exits_2_with_one_line_and_debug_shows_the_traceback(data: Path, tmp_path: Path
+                                                                                    ) -> None:
+    argv = [sys.executable, "-m", "hykey_lit.infer", "--detector", "orb", "--scene", str(tmp_path / "none"),
+            "--out", str(tmp_path / "x.png")]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.strip().count("\n") == 0, done.stderr
+    assert done.stderr.startswith("error: ") and "none: scene folder not found" in done.stderr
+    debug = subprocess.run([*argv, "--debug"], capture_output=True, text=True, timeout=120)
+    assert debug.returncode == 1 and "Traceback" in debug.stderr and "SceneError" in debug.stderr
+
+
+def test_symlink_loops_in_a_dataset_are_tolerated_or_refused_naming_them(tmp_path: Path,
+                                                                         capsys: pytest.CaptureFixture,
+                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    from hykey_lit.evaluate import main as evaluate
+    from hykey_lit.evaluation.benchmark import data_fingerprint
+
+    root = write_dataset(tmp_path / "robotic")
+    scene = sorted(root.glob("K3_*"))[0]
+    before = data_fingerprint(root)
+    (scene / "again").symlink_to(scene, target_is_directory=True)  # a folder linking to itself: read once
+    assert data_fingerprint(root) == before
+    (scene / "HSI" / "00000009.npy").symlink_to("00000009.npy")  # a frame linking to itself
+    line = _refusal(evaluate, ["--detector", "orb", "--data", str(root), "--step", "1", "--out",
+                               str(tmp_path / "eval"), "--no-figures"], capsys, monkeypatch)
+    assert "00000009.npy" in line, line
+
+
+def test_sweep_files_are_checked_before_any_trial(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    from hykey_lit.sweep.__main__ import main as sweep
+    from hykey_lit.sweep.spec import SweepSpecError, load_spec
+
+    base = "name: s\nbase: tiny\nmetric: val/score\nstorage: sqlite:///{db}\nbudget: {{trials: 1}}\n"
+    space = "search:\n  model.lr: {type: float, low: 0.001, high: 0.1}\n"
+    cases = {
+        space + "report:\n  metrics:\n    - {label: m, key: test/pose/maa@11}\n":
+            "report.metrics: no run logs 'test/pose/maa@11'; close to it: test/pose/maa@10",
+        "search:\n  model.lr: {type: float, low: abc, high: 0.1}\n": "search.model.lr.low: 'abc' is not a number",
+    }
+    for i, (body, message) in enumerate(cases.items()):
+        path = tmp_path / f"s{i}.yaml"
+        path.write_text(base.format(db=tmp_path / "s.db") + body)
+        with pytest.raises(SweepSpecError, match=message):
+            load_spec(path)
+    good = tmp_path / "good.yaml"
+    good.write_text(base.format(db=tmp_path / "good.db") + space)
+    line = _refusal(sweep, ["run", str(good), "--workers", "0"], capsys, monkeypatch)
+    assert "--workers 0: at least 1 worker" in line and not (tmp_path / "good.db").exists()
