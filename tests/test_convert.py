@@ -218,3 +218,27 @@ def test_cubes_with_poses_convert_to_the_robotic_format(tmp_path: Path) -> None:
     raw = scene.raw_cube(1).numpy().transpose(1, 2, 0)
     np.testing.assert_allclose(raw[2:-2, 2:-2], expected[2:-2, 2:-2], atol=12)
     assert abs(raw.mean() - expected.mean()) < 1.0
+
+
+def test_a_conversion_refused_half_way_leaves_no_scene(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """The second frame of a video is corrupt: the scene's folder is not there afterwards (it is written under a
+    hidden name and renamed when complete), and an earlier complete conversion of it is kept."""
+    video = tmp_path / "video"
+    video.mkdir()
+    wavelengths = ",".join(f"{v:.2f}" for v in WAVELENGTHS_NM)
+    for name in ("a", "b"):
+        np.save(video / f"{name}.npy", (_texture(8, 8, 16, seed=1) * 900).astype(np.uint16))
+    out = tmp_path / "out"
+    assert _convert([str(video), "--out", str(out), "--wavelengths", wavelengths]) == 0
+    before = (out / "video" / "HSI" / "00000001.npy").read_bytes()
+    (video / "b.npy").write_bytes((video / "b.npy").read_bytes()[:60])  # truncated
+    assert _convert([str(video), "--out", str(out), "--wavelengths", wavelengths, "--overwrite"]) == 2
+    assert "b.npy" in capsys.readouterr().err
+    assert (out / "video" / "HSI" / "00000001.npy").read_bytes() == before  # the complete scene is kept
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []  # no partial folder
+    assert _convert([str(video), "--out", str(tmp_path / "fresh"), "--wavelengths", wavelengths]) == 2
+    assert not (tmp_path / "fresh" / "video").exists()
+    assert _convert([str(video), "--out", str(out), "--wavelengths", "400:720:0"]) == 2
+    assert "--wavelengths '400:720:0': start:stop:step needs start < stop and a step > 0" in capsys.readouterr().err
+    assert _convert([str(video), "--out", str(out), "--wavelengths", wavelengths, "--gain", "-5"]) == 2
+    assert "--gain -5: counts per unit signal must be > 0" in capsys.readouterr().err

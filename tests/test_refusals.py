@@ -158,3 +158,28 @@ def test_sweep_files_are_checked_before_any_trial(tmp_path: Path, capsys: pytest
     good.write_text(base.format(db=tmp_path / "good.db") + space)
     line = _refusal(sweep, ["run", str(good), "--workers", "0"], capsys, monkeypatch)
     assert "--workers 0: at least 1 worker" in line and not (tmp_path / "good.db").exists()
+    (tmp_path / "good.db").write_bytes(b"not a database, " * 100)  # damaged
+    line = _refusal(sweep, ["status", str(good)], capsys, monkeypatch)
+    assert f"{tmp_path / 'good.db'}: the study's storage cannot be used" in line and "not a database" in line
+
+
+def test_silent_data_now_speaks(tmp_path: Path) -> None:
+    import warnings
+
+    from hykey_lit.data import SceneError, open_scene, read_poses
+
+    root = write_dataset(tmp_path / "robotic")
+    scene = sorted(root.glob("K1_*"))[0]
+    poses = scene / "hsi_poses.csv"
+    lines = poses.read_text().splitlines()
+    cells = lines[2].split(",")
+    cells[4:8] = ["2e-6", "0", "0", "0"]  # w, x, y, z of frame 1: norm 2e-6
+    poses.write_text("\n".join([lines[0], lines[1], ",".join(cells), *lines[3:]]) + "\n")
+    with pytest.raises(SceneError, match=r"hsi_poses.csv: line 3: the quaternion \(w, x, y, z\) has norm 2e-06"):
+        read_poses(poses)
+    other = sorted(root.glob("K2_*"))[0]
+    (other / "HSI" / "00000002.npy").unlink()  # a frame left out of a subsampled video
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        open_scene(other, check_values=False)
+    assert any("frame ids are missing" in str(w.message) for w in caught)

@@ -61,8 +61,8 @@ def test_the_release_splits_and_band_stats_are_read_as_shipped(release: dict[str
 
 
 @pytest.mark.slow
-def test_a_released_checkpoint_folder_evaluates_as_its_hykey_lit_twin(release: dict[str, Path],
-                                                                      tmp_path: Path) -> None:
+def test_a_released_checkpoint_folder_evaluates_as_its_hykey_lit_twin(release: dict[str, Path], tmp_path: Path,
+                                                                      capsys: pytest.CaptureFixture) -> None:
     root = release["root"]
     released = evaluate_main(["--detector", str(release["checkpoints"]), "--data", str(root),
                               "--out", str(tmp_path / "released"), "--no-figures"])["hykey"]
@@ -77,8 +77,11 @@ def test_a_released_checkpoint_folder_evaluates_as_its_hykey_lit_twin(release: d
                 "hyper_parameters": dict(module.hparams),
                 "band_stats": {"lo": torch.from_numpy(stats.lo), "hi": torch.from_numpy(stats.hi),
                                "radiometric": False}}, twin)
+    capsys.readouterr()
     ours = evaluate_main(["--detector", str(twin), "--data", str(root), "--out", str(tmp_path / "ours"),
                           "--no-figures"])["twin-best"]
+    # a checkpoint's own band stats win over the data's, with a notice (here they are the same numbers)
+    assert "the data's own" in capsys.readouterr().out
     assert released["overall"] == ours["overall"] and released["overall"]["pose/pairs"] == 27
     for name in ("planar.csv", "pose.csv"):
         assert (tmp_path / "released" / "hykey" / name).read_bytes() == (tmp_path / "ours" / "twin-best" /

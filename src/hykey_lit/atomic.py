@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import os
+import shutil
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -21,20 +22,25 @@ from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 @contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``target``; on success it replaces ``target``, on failure it is removed."""
+    """Yield a temporary path beside ``target`` for a file or a folder; on success it replaces ``target`` (a
+    folder that was there is removed only after the new one is in place), on failure it is removed."""
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     partial = target.with_name(f".{target.name}.partial-{os.getpid()}")
     try:
         yield partial
-        if partial.is_file():
-            with open(partial, "rb") as f:
-                os.fsync(f.fileno())
+        if partial.is_dir():
+            old = target.with_name(f".{target.name}.old-{os.getpid()}")
+            if target.exists():
+                os.replace(target, old)
+            os.replace(partial, target)
+            shutil.rmtree(old, ignore_errors=True)
+            return
+        with open(partial, "rb") as f:
+            os.fsync(f.fileno())
         os.replace(partial, target)
     except BaseException:
         if partial.is_dir():
-            import shutil
-
             shutil.rmtree(partial, ignore_errors=True)
         else:
             partial.unlink(missing_ok=True)

@@ -40,7 +40,9 @@ def refusal(err: BaseException) -> str | None:
         if name.rsplit(".", 1)[-1] in ("SceneError", "ConfigError", "CheckpointError"):
             return one_line(message)
         return None
-    if isinstance(err, (SceneError, ConfigError, CheckpointError)):
+    from .sweep.spec import SweepSpecError
+
+    if isinstance(err, (SceneError, ConfigError, CheckpointError, SweepSpecError)):
         return one_line(text)
     if isinstance(err, MisconfigurationException):
         return one_line(text)

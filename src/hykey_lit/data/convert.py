@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from ..atomic import atomic_path
+from ..config_checks import ConfigError
 from .bands import DARK_COUNTS, N_BANDS, RAW_P99_COUNTS, WAVELENGTHS_NM
 from .calibration import CameraCalibration
 from .checks import COUNT_MAX, SATURATED_WARNING, WAVELENGTH_FILE
@@ -162,36 +164,42 @@ def write_scenes(plans: list[Plan], gain: float, args: argparse.Namespace) -> li
         for plan in plans:
             scene = out / plan.name
             if scene.exists() and not args.overwrite:
-                raise SceneError(scene, "exists already (--overwrite replaces its frames)")
+                raise SceneError(scene, "exists already (--overwrite replaces it)")
             if poses is not None and len(poses) < len(plan.frames):
                 raise SceneError(Path(args.poses), f"{len(poses)} poses for {len(plan.frames)} frames")
-            writer = SceneWriter(scene)
-            saturated = 0.0
-            for i, path in enumerate(plan.frames):
-                signal = _camera_signal(plan, _read(path, args, plan.cube.wavelengths, plan.cube))
-                counts = signal if plan.values == "counts" else DARK_COUNTS + gain * signal
-                saturated += float((counts >= COUNT_MAX).mean()) / len(plan.frames)
-                frame = quantise_counts(counts)
-                if poses is None:
-                    writer.add_frame(i, frame)
-                else:
-                    pose_id = sorted(poses)[i]
-                    writer.add_frame(i, cube_to_raw_mosaic(np.moveaxis(frame, -1, 0).astype(np.float32)),
-                                     exposure_us=NOMINAL_EXPOSURE_US, pose=poses[pose_id])
-                bar.update()
-            white = dark = None
-            if poses is not None:  # references at the frames' exposure: a perfect white tile, a capped lens
-                h, w = plan.cube.data.shape[:2]
-                level = plan.matrix.sum(axis=1) * (gain if plan.values == "reflectance" else 1.0) + DARK_COUNTS
-                white = cube_to_raw_mosaic(np.broadcast_to(level[:, None, None], (N_BANDS, h, w)).astype(np.float32))
-                dark = cube_to_raw_mosaic(np.full((N_BANDS, h, w), DARK_COUNTS, np.float32))
-            writer.finish(white=white, dark=dark, reference_exposure_us=NOMINAL_EXPOSURE_US)
-            (scene / WAVELENGTH_FILE).write_text("\n".join(f"{v:.3f}" for v in WAVELENGTHS_NM) + "\n")
-            if saturated > SATURATED_WARNING:
-                print(f"warning: {scene}: {100 * saturated:.1f}% of the values saturate at {COUNT_MAX} counts "
-                      "(lower --gain, or give --bit-depth)", file=sys.stderr)
+            with atomic_path(scene) as partial:  # a conversion refused half way leaves no scene that looks whole
+                _write_scene(plan, partial, gain, args, poses, bar)
             written.append(scene)
     return written
+
+
+def _write_scene(plan: Plan, scene: Path, gain: float, args: argparse.Namespace,
+                 poses: dict[int, np.ndarray] | None, bar: tqdm) -> None:
+    writer = SceneWriter(scene)
+    saturated = 0.0
+    for i, path in enumerate(plan.frames):
+        signal = _camera_signal(plan, _read(path, args, plan.cube.wavelengths, plan.cube))
+        counts = signal if plan.values == "counts" else DARK_COUNTS + gain * signal
+        saturated += float((counts >= COUNT_MAX).mean()) / len(plan.frames)
+        frame = quantise_counts(counts)
+        if poses is None:
+            writer.add_frame(i, frame)
+        else:
+            pose_id = sorted(poses)[i]
+            writer.add_frame(i, cube_to_raw_mosaic(np.moveaxis(frame, -1, 0).astype(np.float32)),
+                             exposure_us=NOMINAL_EXPOSURE_US, pose=poses[pose_id])
+        bar.update()
+    white = dark = None
+    if poses is not None:  # references at the frames' exposure: a perfect white tile, a capped lens
+        h, w = plan.cube.data.shape[:2]
+        level = plan.matrix.sum(axis=1) * (gain if plan.values == "reflectance" else 1.0) + DARK_COUNTS
+        white = cube_to_raw_mosaic(np.broadcast_to(level[:, None, None], (N_BANDS, h, w)).astype(np.float32))
+        dark = cube_to_raw_mosaic(np.full((N_BANDS, h, w), DARK_COUNTS, np.float32))
+    writer.finish(white=white, dark=dark, reference_exposure_us=NOMINAL_EXPOSURE_US)
+    (scene / WAVELENGTH_FILE).write_text("\n".join(f"{v:.3f}" for v in WAVELENGTHS_NM) + "\n")
+    if saturated > SATURATED_WARNING:
+        print(f"warning: {scene.name.split('.partial')[0].lstrip('.')}: {100 * saturated:.1f}% of the values "
+              f"saturate at {COUNT_MAX} counts (lower --gain, or give --bit-depth)", file=sys.stderr)
 
 
 def write_splits_and_stats(out: Path, names: list[str], split: str, progress: bool) -> Path:
@@ -242,6 +250,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--poses needs --intrinsics fx,fy,cx,cy (the robotic format has a calibration)")
     try:
         plans = plan_scenes(args)
+        if args.gain is not None and not args.gain > 0:
+            raise ConfigError(f"--gain {args.gain:g}: counts per unit signal must be > 0")
         gain = args.gain if args.gain is not None else auto_gain(plans, args)
         print(describe(plans, gain, args))
         if args.dry_run:

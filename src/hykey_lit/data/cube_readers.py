@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ..config_checks import ConfigError
 from .errors import SceneError
 from .resample import ResampleError, check_wavelengths
 
@@ -45,10 +46,13 @@ def parse_wavelengths(text: str) -> np.ndarray:
     try:
         if ":" in text:
             start, stop, step = (float(v) for v in text.split(":"))
-            return np.arange(start, stop + step / 2, step)
-        return np.array([float(v) for v in text.split(",") if v.strip()])
+        else:
+            return np.array([float(v) for v in text.split(",") if v.strip()])
     except ValueError as exc:
         raise ValueError(f"--wavelengths {text!r}: expected 450,460,... or start:stop:step or a file") from exc
+    if not step > 0 or not stop > start:
+        raise ConfigError(f"--wavelengths {text!r}: start:stop:step needs start < stop and a step > 0")
+    return np.arange(start, stop + step / 2, step)
 
 
 def cube_inputs(path: Path) -> list[Path]:

@@ -11,6 +11,7 @@ from kornia.geometry.conversions import quaternion_to_rotation_matrix, rotation_
 
 from .errors import SceneError, read_csv_rows
 
+QUATERNION_NORM_TOLERANCE = 1e-3
 POSE_COLUMNS = ["frame_id", "link_position_x", "link_position_y", "link_position_z", "link_orientation_w",
                 "link_orientation_x", "link_orientation_y", "link_orientation_z", "transformation_matrix"]
 
@@ -33,6 +34,13 @@ def read_poses(path: str | Path) -> dict[int, np.ndarray]:
     if not good.all():
         line = int(torch.nonzero(~good)[0, 0]) + 2
         raise SceneError(path, f"line {line}: non-finite position or zero quaternion")
+    # a file of unit quaternions written with 6 to 10 digits is within 1e-5 of norm 1; far from it the rotation
+    # was not what was written (a column swap, a scale, a stub), and normalising it would hide that
+    far = (norms - 1).abs() > QUATERNION_NORM_TOLERANCE
+    if far.any():
+        line = int(torch.nonzero(far)[0, 0]) + 2
+        raise SceneError(path, f"line {line}: the quaternion (w, x, y, z) has norm {float(norms[line - 2]):.6g}, not "
+                               f"1 (within {QUATERNION_NORM_TOLERANCE:g}): not a rotation as written")
     rotations = quaternion_to_rotation_matrix(q / norms[:, None]).numpy()
     if len(set(ids)) != len(ids):
         raise SceneError(path, "duplicate frame_id rows")

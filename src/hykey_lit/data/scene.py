@@ -9,6 +9,7 @@ raises the same error.
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -300,6 +301,12 @@ def open_scene(
     if not files:
         raise SceneError(hsi, "no frames (HSI/########.npy)")
     frame_ids = [int(f.stem) for f in files]
+    gaps = [(a, b) for a, b in zip(frame_ids, frame_ids[1:]) if b != a + 1]
+    if gaps:  # fine if intended (a subsampled video); partners are taken by position, so say so once
+        first, missing = gaps[0][0], sum(b - a - 1 for a, b in gaps)
+        warnings.warn(f"{hsi}: {missing} frame ids are missing between {frame_ids[0]} and {frame_ids[-1]} (first "
+                      f"gap after {first:08d}.npy): real partners are taken by position in the frame list",
+                      stacklevel=2)
     if (path / WAVELENGTH_FILE).exists():
         check_wavelength_file(path / WAVELENGTH_FILE)
 

@@ -175,6 +175,12 @@ def with_detector_band_stats(detector: Any, config: EvalConfig, out: Path) -> Ev
         return config
     from ..data import save_band_stats
 
+    roots = dataset_roots(config.data).values()
+    own = [Path(r) / f for r in roots for f in ("band_stats.npz", "configs/band_stats.npz") if (Path(r) / f).is_file()]
+    if own:  # the data's own stats (a conversion's, the release's) are not the ones used: say so once
+        print(f"notice: {detector.name} normalises the cubes with the band stats it was trained with; the data's "
+              f"own {own[0]} is not used (--band-stats {own[0]} uses it)")
+
     path = out / "band_stats.npz"
     key = "reflectance" if getattr(detector, "radiometric", False) else "raw"
     save_band_stats(path, **{key: stats}, meta={"from": str(getattr(detector, "path", detector.name))})

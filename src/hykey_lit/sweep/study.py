@@ -14,10 +14,11 @@ from typing import Any
 
 import optuna
 import sqlalchemy
+import sqlalchemy.exc
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
-from .spec import SweepSpec, scale_label
+from .spec import SweepSpec, SweepSpecError, scale_label
 
 # heartbeats and their retry callback are marked experimental in Optuna; they are what multi-machine sweeps need
 warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
@@ -83,9 +84,16 @@ def _pruner(spec: SweepSpec) -> optuna.pruners.BasePruner:
 def open_study(spec: SweepSpec, scale: str | None = None, storage: str | None = None) -> optuna.Study:
     """Create (or load) the study. Grid sweeps use their cells as a categorical ``cell`` parameter."""
     name = study_name(spec, scale)
-    study = optuna.create_study(study_name=name, storage=make_storage(spec, storage), direction=spec.direction,
-                                sampler=optuna.samplers.TPESampler(seed=spec.sampler_seed), pruner=_pruner(spec),
-                                load_if_exists=True)
+    url = storage or spec.storage
+    try:
+        study = optuna.create_study(study_name=name, storage=make_storage(spec, storage), direction=spec.direction,
+                                    sampler=optuna.samplers.TPESampler(seed=spec.sampler_seed), pruner=_pruner(spec),
+                                    load_if_exists=True)
+    except (optuna.exceptions.StorageInternalError, sqlalchemy.exc.SQLAlchemyError) as err:
+        cause = err.__cause__ or err.__context__ or err
+        raise SweepSpecError(f"{url}: the study's storage cannot be used ({' '.join(str(cause).split())[:200]}); "
+                             "check that the file is a study database and writable, or that the server is "
+                             "reachable") from err
     if "sweep_file" not in study.user_attrs:
         study.set_user_attr("sweep_file", str(spec.path))
         study.set_user_attr("kind", spec.kind)
