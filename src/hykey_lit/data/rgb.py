@@ -46,17 +46,10 @@ def register(rgb: np.ndarray, rgb_to_hsi: np.ndarray, size: tuple[int, int]) -> 
                                borderValue=0)
 
 
-def load_bayer(path: Path) -> np.ndarray:
-    """One ``RGB/########.npy`` frame: a 2-D 8-bit array (SceneError naming the file otherwise)."""
-    try:
-        frame = np.load(path, allow_pickle=False)
-    except FileNotFoundError as exc:
-        raise SceneError(path, "file not found (the RGB frame of this HSI frame)") from exc
-    except (OSError, ValueError, EOFError) as exc:
-        raise SceneError(path, f"unreadable .npy file ({exc})") from exc
-    if not isinstance(frame, np.ndarray) or frame.ndim != 2:
-        shape = getattr(frame, "shape", None)
-        raise SceneError(path, f"an RGB frame must be a 2-D raw Bayer array, got shape {shape}")
+def as_bayer(path: Path, frame: np.ndarray) -> np.ndarray:
+    """One ``RGB/########.npy`` frame as read: a 2-D 8-bit array (SceneError naming the file otherwise)."""
+    if frame.ndim != 2:
+        raise SceneError(path, f"an RGB frame must be a 2-D raw Bayer array, got shape {frame.shape}")
     if frame.dtype != np.uint8:
         if frame.dtype.kind not in "ui" or frame.size and (frame.min() < 0 or frame.max() > 255):
             raise SceneError(path, f"an RGB frame holds 8-bit counts (uint8), got {frame.dtype}")

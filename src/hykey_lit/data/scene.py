@@ -33,7 +33,7 @@ from .errors import SceneError
 from .frame_log import read_exposures
 from .normalisation import BandStats, load_band_stats
 from .poses import read_poses, relative_pose
-from .rgb import REGISTRATION, debayer, load_bayer, register
+from .rgb import REGISTRATION, as_bayer, debayer, register
 
 SceneKind = Literal["robotic", "invivo"]
 FRAME_NAME = re.compile(r"^(\d{8})\.npy$")
@@ -144,7 +144,8 @@ class Scene:
         pixel grid by ``H_rgb2hsi`` (zero where it does not reach), as the release's loader makes it."""
         if self.rgb_to_hsi is None:
             raise SceneError(self.path / "RGB", self.rgb_note or "the scene has no RGB camera frames (RGB/)")
-        frame = load_bayer(self.path / "RGB" / f"{self.frame_ids[i]:08d}.npy")
+        path = self.path / "RGB" / f"{self.frame_ids[i]:08d}.npy"
+        frame = as_bayer(path, load_frame(path))
         registered = register(debayer(frame), self.rgb_to_hsi, self.cube_size)
         return torch.from_numpy(registered).permute(2, 0, 1).contiguous()
 
