@@ -110,3 +110,27 @@ def test_an_rgb_model_trains_saves_and_evaluates_on_cubes(tiny_data: dict, tmp_p
     cube = open_scene(sorted(Path(tiny_data["robotic"]).glob("K3_*"))[0]).cube(0)
     found = detector.detect([cube, cube])
     assert len(found) == 2 and 0 < len(found[0]["keypoints"]) <= 32
+
+
+@pytest.mark.slow
+def test_a_camera_model_trains_on_the_registered_rgb_frames_and_evaluates(tiny_data: dict, tmp_path: Path) -> None:
+    """``model.input camera``: fit stacks the RGB camera's registered frames after the bands (data.with_rgb is
+    set from model.input), and evaluate and infer stack them again for the checkpoint."""
+    from hykey_lit.evaluate import main as evaluate_main
+    from hykey_lit.fit import run_fit
+    from hykey_lit.infer import main as infer_main
+
+    outcome = run_fit(["--config", "tiny", "--runs_dir", str(tmp_path / "runs"), "--wandb.enabled", "false",
+                       "--test", "false", "--model.input", "camera", "--data.robotic_root", str(tiny_data["robotic"]),
+                       "--data.invivo_root", str(tiny_data["invivo"])], announce=False)
+    assert outcome.config["data"]["with_rgb"] is True
+    ckpt = tmp_path / "runs" / "tiny" / "checkpoints" / "last.ckpt"
+    module = HyKeyLitModule.from_checkpoint(str(ckpt))
+    assert module.hparams.input == "camera" and module.network.bands == 3 and module.network.view.input_bands == 19
+    results = evaluate_main(["--detector", str(ckpt), "--data", str(tiny_data["robotic"]), "--step", "3",
+                             "--top-k", "32", "--out", str(tmp_path / "eval"), "--no-figures"])
+    assert results["tiny-last"]["overall"]["planar/pairs"] > 0
+    scene = sorted(Path(tiny_data["robotic"]).glob("K3_*"))[0]
+    drawn = infer_main(["--checkpoint", str(ckpt), "--scene", str(scene), "--out", str(tmp_path / "pair.png"),
+                        "--top-k", "32"])
+    assert drawn["keypoints0"] > 0

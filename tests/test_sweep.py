@@ -347,11 +347,15 @@ def test_a_trial_may_itself_use_ddp(tmp_path: Path, tiny_data: dict) -> None:
 
 def test_report_metrics_by_catalogue_label_name_both_pose_aucs(tmp_path: Path, tiny_data: dict) -> None:
     labels = ["mAA@10", "pose AUC@10 (literature)", "pose AUC@10 (reference, 1 deg)", "H AUC@3px"]
-    spec = load_spec(write_sweep(tmp_path, tiny_data, report={"metrics": [*labels, {"label": "x", "key": "test/y"}]}))
+    custom = {"label": "x", "key": "test/planar/mma@5"}
+    spec = load_spec(write_sweep(tmp_path, tiny_data, report={"metrics": [*labels, custom]}))
     assert [m.key for m in spec.report_metrics] == ["test/pose/maa@10", "test/pose/auc_exact@10",
-                                                    "test/pose/auc_1deg@10", "test/planar/h_auc@3", "test/y"]
+                                                    "test/pose/auc_1deg@10", "test/planar/h_auc@3",
+                                                    "test/planar/mma@5"]
     with pytest.raises(SweepSpecError, match="unknown metric 'pose AUC'"):
         load_spec(write_sweep(tmp_path, tiny_data, report={"metrics": ["pose AUC"]}))
+    with pytest.raises(SweepSpecError, match="report.metrics: no run logs 'test/y'"):  # found before any trial
+        load_spec(write_sweep(tmp_path, tiny_data, report={"metrics": [{"label": "x", "key": "test/y"}]}))
 
 
 @pytest.mark.slow
