@@ -15,7 +15,7 @@ from hykey_lit.data.bands import WAVELENGTHS_NM
 from hykey_lit.data.convert import main as convert_main
 from hykey_lit.data.normalisation import load_band_stats
 from hykey_lit.data.resample import ResampleError, band_matrix, to_camera_bands
-from hykey_lit.synth.spectra import WAVELENGTHS, load_tables
+from hykey_lit.spectra import WAVELENGTHS, load_tables
 
 ILLUMINANT = "cie_led_b3"
 

@@ -109,6 +109,7 @@ def test_evaluate_and_export_refusals_are_one_line(data: Path, tmp_path: Path, c
     assert "none.ckpt: no such checkpoint file or folder" in line
 
 
+@pytest.mark.slow
 def test_a_command_line_refusal_exits_2_with_one_line_and_debug_shows_the_traceback(data: Path, tmp_path: Path
                                                                                     ) -> None:
     argv = [sys.executable, "-m", "hykey_lit.infer", "--detector", "orb", "--scene", str(tmp_path / "none"),

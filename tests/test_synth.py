@@ -11,9 +11,9 @@ import torch
 from kornia.filters import gaussian_blur2d
 
 from hykey_lit.data import HyKeyDataModule, demosaic, discover_scenes, mosaic_from_cube, open_scene
+from hykey_lit.spectra import band_integrals, load_tables
 from hykey_lit.synth import generate
 from hykey_lit.synth.render import DARK_LEVEL, Lighting, intrinsics, render, sensor_counts
-from hykey_lit.synth.spectra import band_integrals, load_tables
 from hykey_lit.synth.surface import HeightMap, Surface
 from hykey_lit.synth.tissue import make_textures, reflectance_spectra
 from hykey_lit.synth.trajectories import look_at

@@ -377,6 +377,7 @@ print(json.dumps({"error": error, "files": sorted(os.listdir(folder)), "kept": k
 """
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("unshare") is None, reason="needs unshare (util-linux) for a small tmpfs")
 def test_a_checkpoint_write_on_a_full_disk_leaves_the_previous_file_whole(tmp_path: Path) -> None:
     """On a 256 kB tmpfs (a user-namespace mount, no root needed) the second, larger checkpoint cannot be

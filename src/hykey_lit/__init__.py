@@ -10,7 +10,10 @@ import os
 # exist before hykey_lit is imported, set it in the environment instead. See docs/decisions.md.
 os.environ.setdefault("THP_MEM_ALLOC_ENABLE", "1")
 
-from .detector import Detector, load_detector  # noqa: E402 - after the allocator setting above
+# the composition root: the CPU kernels register with the network, the generator with the data layer, so that
+# neither lower layer imports the one above it (docs/architecture.md)
+from . import cpu_backend, synth  # noqa: E402, F401 - after the allocator setting above; registered on import
+from .detector import Detector, load_detector  # noqa: E402
 from .models import HyKeyNet  # noqa: E402
 
 __all__ = ["Detector", "HyKeyNet", "load_detector"]

@@ -14,7 +14,11 @@ import sys
 from collections.abc import Callable
 from typing import Any, NoReturn
 
+from .errors import Refusal
+
 REFUSAL_STATUS = 2
+# the refusals a data loader worker re-raises as text (the original class is lost on the way)
+REFUSAL_NAMES = ("SceneError", "ConfigError", "CheckpointError", "SweepSpecError")
 # OS errors that are the user's environment, not a bug: a full or read-only disk, a missing or forbidden path,
 # a symlink loop, a name that is a folder
 _ENVIRONMENT_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOENT, errno.ELOOP,
@@ -29,28 +33,20 @@ def refusal(err: BaseException) -> str | None:
     """The one-line message of an error that is a refusal, or None for a bug."""
     from lightning.fabric.utilities.exceptions import MisconfigurationException
 
-    from .checkpoints import CheckpointError
-    from .config_checks import ConfigError
-    from .data.errors import SceneError
-
     text = str(err)
     if "Original Traceback" in text:  # raised in a data loader worker: the original error is the last line
         last = [line for line in text.splitlines() if line.strip()][-1]
         name, _, message = last.partition(": ")
-        if name.rsplit(".", 1)[-1] in ("SceneError", "ConfigError", "CheckpointError"):
+        if name.rsplit(".", 1)[-1] in REFUSAL_NAMES:
             return one_line(message)
         return None
-    from .sweep.spec import SweepSpecError
-
-    if isinstance(err, (SceneError, ConfigError, CheckpointError, SweepSpecError)):
-        return one_line(text)
-    if isinstance(err, MisconfigurationException):
+    if isinstance(err, (Refusal, MisconfigurationException)):  # data, config, checkpoint, sweep file; Lightning's
         return one_line(text)
     try:
         from optuna.exceptions import StorageInternalError
     except ImportError:  # pragma: no cover - optuna is a dependency
-        StorageInternalError = ()  # noqa: N806
-    if StorageInternalError and isinstance(err, StorageInternalError):
+        return None
+    if isinstance(err, StorageInternalError):
         cause = err.__cause__ or err.__context__
         return one_line(f"the study's storage: {cause or err}")
     if isinstance(err, OSError) and err.errno in _ENVIRONMENT_ERRNOS:

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from .errors import Refusal
 
-class ConfigError(ValueError):
+
+class ConfigError(ValueError, Refusal):
     """A setting that cannot be meant; the message starts with its config key."""
 
 

@@ -20,7 +20,6 @@ import sys
 import warnings
 from argparse import ArgumentError
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -35,17 +34,11 @@ from lightning.pytorch.plugins.io import CheckpointIO
 
 from .atomic import AtomicCheckpointIO
 from .config_checks import ConfigError
+from .configs import packaged_config
 from .cpu_backend.cpu_memory import keep_freed_memory
 from .data import HyKeyDataModule
 from .models.spectral_input import needs_camera_frames
 from .training import CheckpointError, HyKeyLitModule, network_spec
-
-
-def packaged_config(name: str) -> str:
-    """Path of a packaged config (``demo``, ``paper``, ``tiny``); other names are returned unchanged."""
-    stem = name[:-5] if name.endswith(".yaml") else name
-    candidate = resources.files("hykey_lit.configs").joinpath(f"{stem}.yaml")
-    return str(candidate) if not Path(name).is_file() and candidate.is_file() else name
 
 
 def wandb_mode() -> str:

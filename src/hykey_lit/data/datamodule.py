@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +12,7 @@ from torch.utils.data import DataLoader
 
 from .. import config_checks as checks
 from ..config_checks import ConfigError
+from .builtin import builtin_folder, provision
 from .datasets import InVivoDataset, PairConcat, PairDataset, RoboticDataset, collate_pairs
 from .errors import SceneError
 from .normalisation import BandStats, load_band_stats
@@ -89,10 +89,7 @@ class HyKeyDataModule(L.LightningDataModule):
         if robotic_root is None and invivo_root is None:
             if synthetic is None:
                 raise ValueError("HyKeyDataModule needs robotic_root, invivo_root or both (or synthetic: demo)")
-            from ..synth.generate import GENERATOR_VERSION
-
-            cache = Path(cache_dir or os.environ.get("HYKEY_LIT_CACHE", Path.home() / ".cache" / "hykey_lit"))
-            self._synthetic_dir = cache / f"synth-{synthetic}-seed{synthetic_seed}-v{GENERATOR_VERSION}"
+            self._synthetic_dir = builtin_folder(synthetic, synthetic_seed, cache_dir)
             robotic_root = str(self._synthetic_dir / "robotic")
             invivo_root = str(self._synthetic_dir / "invivo")
         if not 0.0 <= invivo_fraction <= 1.0:
@@ -114,12 +111,8 @@ class HyKeyDataModule(L.LightningDataModule):
     # -- scenes ------------------------------------------------------------------------------------------
     def prepare_data(self) -> None:
         """Generate the synthetic dataset once (rank 0), if it is the data and not there yet."""
-        if self._synthetic_dir is None or (self._synthetic_dir / "complete").exists():
-            return
-        from ..synth import generate
-
-        print(f"generating the {self.hparams.synthetic!r} synthetic dataset into {self._synthetic_dir} (once)")
-        generate(self._synthetic_dir, self.hparams.synthetic, self.hparams.synthetic_seed)  # marks it complete
+        if self._synthetic_dir is not None:
+            provision(self._synthetic_dir, self.hparams.synthetic, self.hparams.synthetic_seed)
 
     def band_stats_file(self) -> Path | None:
         """``band_stats``, else the release's ``<root>/configs/band_stats.npz`` where a root has one, else None

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..errors import Refusal
 
-class SceneError(ValueError):
+
+class SceneError(ValueError, Refusal):
     """A scene folder or one of its files is missing, malformed or inconsistent.
 
     The message starts with the offending path, then says what is wrong, e.g.

@@ -2,7 +2,7 @@
 
 A cube sampled at wavelengths l_1 < ... < l_L is read as a piecewise-linear spectrum; band b of the camera sees
 
-    s_b = sum_g R_b(g) E(g) v(g)          (g: the 2 nm grid of ``synth.spectra.WAVELENGTHS``)
+    s_b = sum_g R_b(g) E(g) v(g)          (g: the 2 nm grid of ``spectra.WAVELENGTHS``)
 
 with R_b the band's response (``resources/spectra/camera_responses.csv``) and E the illuminant for reflectance
 (radiance or counts already hold the light: E = 1 and each row is normalised to sum 1, so a flat spectrum of c
@@ -54,7 +54,7 @@ def band_matrix(wavelengths: np.ndarray, values: Values = "reflectance", illumin
     Input already at the camera's 16 bands is passed through: the identity for counts, the white signal of
     each band (a perfect white under ``illuminant``) for reflectance.
     """
-    from ..synth.spectra import WAVELENGTHS, load_tables
+    from ..spectra import WAVELENGTHS, load_tables
 
     wl = check_wavelengths(wavelengths)
     tables = load_tables()

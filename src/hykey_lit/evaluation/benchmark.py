@@ -7,7 +7,6 @@ import csv
 import hashlib
 import json
 import os
-from concurrent.futures import Future
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -19,16 +18,9 @@ from tqdm import tqdm
 from ..data import HyKeyDataModule, SceneError, discover_scenes, open_scene
 from ..data.samplers import evenly_spaced
 from ..geometry import fundamental_from_pose, sampson_distance, warp_points
-from ..metrics import (
-    THRESHOLDS,
-    PendingPlanarPair,
-    PlanarMetrics,
-    PoseMetrics,
-    pair_pose_error,
-    submit_planar_pair,
-)
+from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics
 from ..metrics.pose import FAILURE_DEG
-from ..metrics.threads import cpu_pool
+from ..metrics.scoring import PairScores
 from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 from .correspondence import exact_match_precision_recall
 
@@ -195,9 +187,8 @@ def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = Fal
     records = export_predictions(detector, config, out / "cache", overwrite, progress)
     planar = {"overall": PlanarMetrics(THRESHOLDS)}
     pose = {"overall": PoseMetrics()}
-    planar_rows, pose_rows = [], []
-    pending: list[tuple[str, dict[str, Any], Future[float]]] = []
-    planar_pending: list[tuple[str, int, PendingPlanarPair]] = []
+    scores = PairScores(THRESHOLDS)  # the same scoring core as validation and test
+    exact: list[dict[str, float]] = []
     scene_cache: dict[str, Any] = {}
     roots = dataset_roots(config.data)
     for rec in records:
@@ -205,38 +196,22 @@ def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = Fal
         planar.setdefault(scene, PlanarMetrics(THRESHOLDS))
         p0, p1 = rec["pred"][0], rec["pred"][1]
         matches = detector.match(p0["descriptors"], p1["descriptors"])
-        # MHA's RANSAC homographies on CPU threads while the next records are scored
-        planar_pending.append((scene, rec["frame0"], submit_planar_pair(
-            torch.from_numpy(p0["keypoints"]), torch.zeros(0), torch.from_numpy(p1["keypoints"]), torch.zeros(0),
-            torch.from_numpy(rec["H_01"]), rec["size"], THRESHOLDS, matches=torch.from_numpy(matches))))
+        scores.planar(torch.from_numpy(p0["keypoints"]), torch.from_numpy(p1["keypoints"]),
+                      torch.from_numpy(rec["H_01"]), rec["size"], [planar["overall"], planar[scene]],
+                      matches=torch.from_numpy(matches), scene=scene, frame0=rec["frame0"])
         if "frame2" in rec:
             p2 = rec["pred"][2]
             m = detector.match(p0["descriptors"], p2["descriptors"])
-            # USAC-MAGSAC on a CPU thread while the next records are scored
-            future = cpu_pool().submit(pair_pose_error, p0["keypoints"][m[:, 0]], p2["keypoints"][m[:, 1]],
-                                       rec["K0"], rec["K2"], rec["R_02"], rec["t_02"])
-            row = {"scene": scene, "frame0": rec["frame0"], "frame2": rec["frame2"], "matches": len(m),
-                   "error_deg": None, "failed": None}  # filled in below, in this column order
+            pose.setdefault(scene, PoseMetrics())
+            scores.pose(p0["keypoints"], p2["keypoints"], m, rec["K0"], rec["K2"], rec["R_02"], rec["t_02"],
+                        [pose["overall"], pose[scene]], scene=scene, frame0=rec["frame0"], frame2=rec["frame2"])
             if scene not in scene_cache:
                 scene_cache[scene] = open_scene(Path(roots[rec["source"]]) / scene, check_values=False)
             sc = scene_cache[scene]
-            if sc.has_depth:
-                row.update(exact_match_precision_recall(sc, rec, m))
-            pending.append((scene, row, future))
-    for scene, frame0, pending_pair in planar_pending:
-        result = pending_pair.result()
-        for key in ("overall", scene):
-            planar[key].update_pair(result)
-        planar_rows.append({"scene": scene, "frame0": frame0, "matches": int(result["matches"][0]),
-                            **{f"{k}@{t:g}": float(v) for k in ("rep", "ms", "mma", "mha")
-                               for t, v in zip(THRESHOLDS, result[k])}})
-    for scene, row, future in pending:
-        error = future.result()
-        pose.setdefault(scene, PoseMetrics())
-        for key in ("overall", scene):
-            pose[key].update([error])
-        row.update(error_deg=error, failed=error >= FAILURE_DEG)
-        pose_rows.append(row)
+            exact.append(exact_match_precision_recall(sc, rec, m) if sc.has_depth else {})
+    planar_rows, pose_rows = scores.resolve()
+    for row, extra in zip(pose_rows, exact):
+        row.update(failed=row["error_deg"] >= FAILURE_DEG, **extra)
     results: dict[str, Any] = {"detector": detector.name, "config": asdict(config), "scenes": {}}
     for key in planar:
         values = {f"planar/{k}": float(v) for k, v in planar[key].compute().items()}

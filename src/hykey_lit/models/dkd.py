@@ -23,7 +23,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from ..cpu_backend.descriptor_field import HeadDescriptorField
+from .kernels import SparseDescriptors
 
 
 @dataclass
@@ -103,10 +103,10 @@ def sample_map(feature_map: Tensor, points: Tensor) -> Tensor:
     return out[:, :, 0].transpose(1, 2)
 
 
-def sample_descriptors(descriptor_map: Tensor | HeadDescriptorField, points: Tensor) -> Tensor:
+def sample_descriptors(descriptor_map: Tensor | SparseDescriptors, points: Tensor) -> Tensor:
     """(B, D, H, W) descriptors (a dense map, or a field that computes only the sampled pixels) sampled at
     (B, N, 2) pixels, L2-normalised: (B, N, D)."""
-    if isinstance(descriptor_map, HeadDescriptorField):
+    if not isinstance(descriptor_map, Tensor):  # a sparse field (models/kernels.py)
         return descriptor_map.sample(points)
     return F.normalize(sample_map(descriptor_map, points), dim=-1, eps=1e-12)
 

@@ -9,8 +9,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ..cpu_backend import HeadDescriptorField, hykey_forward
 from .base import DenseKeypointNet
+from .kernels import SparseDescriptors, cpu_forward
 from .masking import MASK_MAX_MEAN, MASK_MIN_MEAN
 
 Implementation = Literal["auto", "plain", "cpu"]
@@ -138,12 +138,12 @@ class HyKeyNet(DenseKeypointNet):
     def uses_cpu_kernels(self, x: Tensor) -> bool:
         return self.implementation == "cpu" or (self.implementation == "auto" and x.device.type == "cpu")
 
-    def forward(self, x: Tensor, sparse_descriptors: bool = False) -> dict[str, Tensor | HeadDescriptorField]:
+    def forward(self, x: Tensor, sparse_descriptors: bool = False) -> dict[str, Tensor | SparseDescriptors]:
         """Dense scores and descriptors.
 
         Args:
             x: (B, bands, H, W) normalised cube in [0, 1]; any H, W.
-            sparse_descriptors: with the CPU kernels, return the descriptors as a ``HeadDescriptorField`` that
+            sparse_descriptors: with the CPU kernels, return the descriptors as a sparse field (``kernels.py``) that
                 computes them only where they are sampled (training samples ~1,000 points per image). Same
                 values; the plain layers return the dense map.
 
@@ -151,8 +151,11 @@ class HyKeyNet(DenseKeypointNet):
             ``scores`` (B, 1, H, W) in [0, 1], ``descriptors`` (B, D, H, W) unit norm, both zero where
             ``valid`` (B, 1, H, W) bool is False.
         """
-        if not self.uses_cpu_kernels(x):
+        kernels = cpu_forward()
+        if not self.uses_cpu_kernels(x) or kernels is None:
+            if self.implementation == "cpu" and kernels is None:
+                raise RuntimeError('HyKeyNet(implementation="cpu") needs the CPU kernels: import hykey_lit.cpu_backend')
             return super().forward(x)
         self._check_input(x)
         padded, valid = self.pad_and_mask(x)
-        return hykey_forward(self, padded, valid, sparse_descriptors)
+        return kernels(self, padded, valid, sparse_descriptors)

@@ -2,7 +2,7 @@
 
 - ``hsi``: the 16 normalised bands (the paper's HyKey);
 - ``rgb``: a pseudo-RGB image: the bands' counts to CIE 1931 XYZ by the least-squares map of
-  ``synth.spectra.bands_to_xyz_matrix`` (fitted on tissue spectra), each image exposed so that its 99th
+  ``spectra.bands_to_xyz_matrix`` (fitted on tissue spectra), each image exposed so that its 99th
   percentile of Y is 0.9 (as the generator exposes its pseudo-RGB frames), then the sRGB curve: 3 channels;
 - ``mean``: the mean of the normalised bands, 1 channel (a grey camera);
 - ``bands=0,2,4,...``: those bands (e.g. the 8 alternate ones);
@@ -62,7 +62,7 @@ class SpectralInput(nn.Module):
         self.kind, self.picks = parse_input(kind)
         if self.kind == "rgb":
             from ..data.normalisation import load_band_stats
-            from ..synth.spectra import bands_to_xyz_matrix
+            from ..spectra import bands_to_xyz_matrix
 
             if band_lo is None or band_hi is None:
                 stats = load_band_stats(None)

@@ -14,11 +14,13 @@ from typing import Any
 
 import yaml
 
+from ..config_checks import ConfigError
+
 SCALES = ("tiny", "demo", "paper")
 REPORT_LAYOUTS = ("terms", "schedule", "params")
 
 
-class SweepSpecError(ValueError):
+class SweepSpecError(ConfigError):
     """A sweep file that cannot be run; the message names the file and the key."""
 
 

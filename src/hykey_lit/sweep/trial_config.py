@@ -9,7 +9,7 @@ from typing import Any
 
 import yaml
 
-from ..fit import packaged_config
+from ..configs import packaged_config
 from .spec import SCALES, SweepSpec, scale_label
 
 

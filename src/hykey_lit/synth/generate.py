@@ -18,9 +18,9 @@ from ..data.bands import RAW_P99_COUNTS
 from ..data.demosaic import mosaic_from_cube
 from ..data.rgb import bayer_mosaic
 from ..data.writers import SceneWriter, write_calibration_folder, write_split
+from ..spectra import xyz_to_srgb
 from .render import DARK_LEVEL, Lighting, field_stop, intrinsics, render, sensor_counts
 from .rgb_camera import Rig, calibrations, make_rig
-from .spectra import xyz_to_srgb
 from .surface import HeightMap, Surface
 from .tissue import make_textures
 from .trajectories import handheld_path, hemisphere_sweep, trocar_path

@@ -17,7 +17,7 @@ import torch.nn.functional as F
 
 from ..data.bands import DARK_COUNTS
 from ..data.writers import quantise_counts
-from .spectra import band_integrals, load_tables
+from ..spectra import band_integrals, load_tables
 from .surface import HeightMap, ray_cast
 
 DARK_LEVEL = DARK_COUNTS  # the real camera's 1st percentile is 10-13 counts (docs/protocol.md, Band statistics)

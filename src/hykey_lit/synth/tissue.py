@@ -13,7 +13,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .spectra import (
+from ..spectra import (
     absorption,
     band_integrals,
     diffuse_reflectance,

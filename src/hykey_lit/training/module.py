@@ -26,8 +26,8 @@ from ..checkpoints import (
 )
 from ..geometry import mutual_nearest_matches
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
-from ..metrics import PlanarMetrics, PoseMetrics, pair_pose_error, submit_planar_pair
-from ..metrics.threads import cpu_pool
+from ..metrics import PlanarMetrics, PoseMetrics
+from ..metrics.scoring import PairScores
 from ..models import HyKeyNet
 from ..models.spectral_input import SpectralInput, input_channels
 
@@ -331,43 +331,30 @@ class HyKeyLitModule(L.LightningModule):
     # -- validation and test -----------------------------------------------------------------------------
     def _evaluate_batch(self, batch: dict[str, Any], planar: PlanarMetrics, pose: PoseMetrics,
                         rows: list[dict[str, Any]] | None = None) -> None:
-        """Metrics of a batch; with ``rows``, one row per pair is appended (the per-pair results of a test)."""
-        top_k = self.hparams.eval_top_k
+        """Metrics of a batch through the one scoring core (``metrics/scoring.py``, as ``evaluate``); with
+        ``rows``, one row per pair is appended (the per-pair results of a test)."""
         views = [batch["image0"], batch["image1"]] + ([batch["image2"]] if batch["index2"].numel() else [])
-        outputs = self.network(torch.cat(views))
-        found = self.network.extract(outputs, top_k)
+        found = self.network.extract(self.network(torch.cat(views)), self.hparams.eval_top_k)
         b = batch["image0"].shape[0]
         size = (batch["image0"].shape[-2], batch["image0"].shape[-1])
-        # the pose pairs' USAC-MAGSAC runs on CPU threads while the planar pairs are scored
-        pending = []
-        for j, row in enumerate(batch["index2"].tolist()):
-            f0, f2 = found[row], found[2 * b + j]
+        scores = PairScores(planar.thresholds, corner_error=True)
+        # the pose pairs first: their USAC-MAGSAC runs on CPU threads while the planar pairs are scored
+        for j, i in enumerate(batch["index2"].tolist()):
+            f0, f2 = found[i], found[2 * b + j]
             m = mutual_nearest_matches(f0["descriptors"], f2["descriptors"]).cpu().numpy()
-            k0, k2 = f0["keypoints"].cpu().numpy(), f2["keypoints"].cpu().numpy()  # float32, as RANSAC gets them
-            args = (k0[m[:, 0]], k2[m[:, 1]], batch["K0"][j].cpu().numpy(), batch["K2"][j].cpu().numpy(),
-                    batch["R_02"][j].double().cpu().numpy(), batch["t_02"][j].double().cpu().numpy())
-            pending.append((row, j, len(m), cpu_pool().submit(pair_pose_error, *args)))
-        # each planar pair's RANSAC homographies too, while the next pair is matched
-        scored = [submit_planar_pair(found[i]["keypoints"], found[i]["descriptors"], found[b + i]["keypoints"],
-                                     found[b + i]["descriptors"], batch["H_01"][i], size, planar.thresholds)
-                  for i in range(b)]
-        for i, pending_pair in enumerate(scored):
-            result = pending_pair.result()
-            planar.update_pair(result)
-            if rows is not None:
-                rows.append({"kind": "planar", "source": batch["source"][i], "scene": batch["scene"][i],
-                             "frame0": int(batch["frame0"][i]), "matches": int(result["matches"][0]),
-                             "corner_error": float(result["corner_error"][0]),
-                             **{f"{k}@{t:g}": float(v) for k in ("rep", "ms", "mma", "mha")
-                                for t, v in zip(planar.thresholds, result[k])}})
-        errors = [future.result() for *_, future in pending]
+            scores.pose(f0["keypoints"].cpu().numpy(), f2["keypoints"].cpu().numpy(), m,  # float32, as RANSAC gets them
+                        batch["K0"][j].cpu().numpy(), batch["K2"][j].cpu().numpy(),
+                        batch["R_02"][j].double().cpu().numpy(), batch["t_02"][j].double().cpu().numpy(), [pose],
+                        kind="pose", source=batch["source"][i], scene=batch["scene"][i],
+                        frame0=int(batch["frame0"][i]), frame2=int(batch["frame2"][j]))
+        for i in range(b):
+            f0, f1 = found[i], found[b + i]
+            scores.planar(f0["keypoints"], f1["keypoints"], batch["H_01"][i], size, [planar],
+                          descriptors=(f0["descriptors"], f1["descriptors"]), kind="planar",
+                          source=batch["source"][i], scene=batch["scene"][i], frame0=int(batch["frame0"][i]))
+        planar_rows, pose_rows = scores.resolve()
         if rows is not None:
-            for (row, j, matches, _), error in zip(pending, errors):
-                rows.append({"kind": "pose", "source": batch["source"][row], "scene": batch["scene"][row],
-                             "frame0": int(batch["frame0"][row]), "frame2": int(batch["frame2"][j]),
-                             "matches": matches, "error_deg": error})
-        if errors:
-            pose.update(errors)
+            rows.extend(planar_rows + pose_rows)
 
     def on_validation_start(self) -> None:
         # every rank validates with rank 0's batch-norm statistics, the ones its checkpoint holds (without

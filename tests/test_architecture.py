@@ -1,0 +1,104 @@
+"""The dependency order of docs/architecture.md, kept: every import of the package parsed, no module importing
+one that imports it back, no package importing one above it."""
+
+from __future__ import annotations
+
+import ast
+from collections import defaultdict
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parent.parent / "src" / "hykey_lit"
+# docs/architecture.md's table; a package may import only packages of a lower layer (and itself)
+LAYERS = {
+    "errors": 0,
+    "config_checks": 1, "atomic": 1, "spectra": 1, "configs": 1, "cli": 1,
+    "geometry": 2,
+    "data": 3,
+    "models": 4,
+    "cpu_backend": 5, "synth": 5, "losses": 5, "metrics": 5, "viz": 5,
+    "checkpoints": 6,
+    "detector": 7,
+    "training": 8, "evaluation": 8,
+    "fit": 9, "evaluate": 9, "infer": 9, "export": 9,
+    "sweep": 10,  # a sweep runs fits
+}
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports() -> dict[str, set[str]]:
+    """module -> the hykey_lit modules it imports (at any depth of the file, lazily or not)."""
+    graph: dict[str, set[str]] = defaultdict(set)
+    for path in PACKAGE.rglob("*.py"):
+        name = module_name(path)
+        package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = package.split(".")[: len(package.split(".")) - (node.level - 1)] if node.level else []
+                target = ".".join(base + ([node.module] if node.module else [])) if node.level else node.module
+                if not target or not target.startswith("hykey_lit"):
+                    continue
+                if node.module is None:  # from .. import x: x is a module
+                    graph[name] |= {f"{target}.{a.name}" for a in node.names}
+                else:
+                    graph[name].add(target)
+            elif isinstance(node, ast.Import):
+                graph[name] |= {a.name for a in node.names if a.name.startswith("hykey_lit")}
+    return graph
+
+
+def top(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else None
+
+
+def test_no_package_imports_one_above_it() -> None:
+    arrows = {(top(a), top(b)) for a, bs in imports().items() for b in bs if top(a) and top(b) and top(a) != top(b)}
+    unknown = sorted({p for pair in arrows for p in pair if p not in LAYERS})
+    assert not unknown, f"packages missing from the layer table: {unknown}"
+    up = sorted((a, b) for a, b in arrows if LAYERS[b] >= LAYERS[a])
+    assert not up, f"imports that go up or sideways: {up}"
+    assert ("models", "cpu_backend") not in arrows and ("data", "synth") not in arrows
+
+
+def test_no_module_imports_one_that_imports_it_back() -> None:
+    graph = imports()
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles = []
+
+    def visit(v: str) -> None:  # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    # the package root is the composition root: it imports everything, and a module importing ``hykey_lit``
+    # itself would close a circle through it
+    assert not cycles, f"import circles: {cycles}"
+
+
+def test_the_checker_sees_an_arrow_up() -> None:
+    graph = imports()
+    assert "hykey_lit.data.bands" in graph["hykey_lit.models.base"]  # a real, allowed arrow is found
+    assert LAYERS["models"] > LAYERS["data"]
