@@ -39,6 +39,7 @@ from .cpu_backend.cpu_memory import keep_freed_memory
 from .data import HyKeyDataModule
 from .models.spectral_input import needs_camera_frames
 from .training import CheckpointError, HyKeyLitModule, network_spec
+from .training.callbacks import default_callbacks
 
 
 def wandb_mode() -> str:
@@ -190,6 +191,7 @@ class HyKeyCLI(LightningCLI):
             loggers.append(wandb)
         callbacks: list[Any] = [
             *self.extra_callbacks,
+            *default_callbacks(),  # exact resume, band stats in checkpoints, the test's per-pair table
             ModelCheckpoint(dirpath=str(run_dir / "checkpoints"), monitor="val/score", mode="max",
                             save_top_k=cfg["checkpoint"]["save_top_k"], save_last=True,
                             filename="epoch{epoch:03d}-score{val/score:.4f}", auto_insert_metric_name=False,

@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import csv
 import inspect
-import random
 import time
 from collections.abc import Collection
-from pathlib import Path
 from typing import Any
 
 import lightning as L
@@ -16,14 +13,8 @@ import torch
 from torch import Tensor, nn
 
 from .. import config_checks as checks
-from ..checkpoints import (
-    CheckpointError,
-    build_network,
-    find_checkpoint,
-    network_spec,
-    network_weights,
-    read_checkpoint,
-)
+from ..checkpoints import build_network, network_spec
+from ..checkpoints.rebuild import load_matching_weights, module_from_checkpoint
 from ..geometry import mutual_nearest_matches
 from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
 from ..metrics import PlanarMetrics, PoseMetrics
@@ -144,80 +135,16 @@ class HyKeyLitModule(L.LightningModule):
             stats = datamodule.band_stats()
             view.set_band_stats(stats.lo, stats.hi)
 
-    # -- setup -------------------------------------------------------------------------------------------
+    # -- setup (checkpoints/rebuild.py does the work) -----------------------------------------------------
     @classmethod
     def from_checkpoint(cls, path: str, map_location: str | torch.device = "cpu") -> HyKeyLitModule:
         """Rebuild the module (and its network) from a checkpoint of ``fit``."""
-        ckpt = read_checkpoint(path, map_location)
-        if "network_spec" not in (ckpt.get("hyper_parameters") or {}):
-            raise CheckpointError(f"{path}: a released HyKey checkpoint holds weights only (no optimizer, loop or "
-                                  "config of this project) and cannot be resumed: start from its weights with "
-                                  "--model.init_from")
-        hp = dict(ckpt["hyper_parameters"])
-        network = build_network(hp.pop("network_spec"))
-        accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "network", "init_from", "compile"}
-        module = cls(network=network, **{k: v for k, v in hp.items() if k in accepted})
-        try:
-            module.load_state_dict(ckpt["state_dict"])
-        except RuntimeError as err:
-            lines = [line.strip() for line in str(err).splitlines()[1:] if line.strip()]
-            raise CheckpointError(f"{path}: its weights do not fit the network it names ({len(lines)} problems, "
-                                  f"first: {lines[0][:200] if lines else err})") from err
-        return module
+        return module_from_checkpoint(cls, path, map_location)
 
     def load_network_weights(self, path: str) -> None:
-        """Copy the name- and shape-matching network weights of a checkpoint file or folder, of fit's or the
-        released layout (the two-stage recipe, fine-tuning). A checkpoint of which no tensor fits is an error:
-        training on from fresh weights is never what ``init_from`` meant."""
-        file = find_checkpoint(path)
-        ckpt = read_checkpoint(file, need_network=False)
-        if not isinstance(ckpt, dict):
-            raise CheckpointError(f"{file}: a checkpoint or a state dict was expected, got a {type(ckpt).__name__}")
-        state = network_weights(ckpt)
-        own = self.network.state_dict()
-        matching = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
-        # batch-norm step counters fit any width: a checkpoint that gives nothing else gives a fresh network
-        if not any(not k.endswith("num_batches_tracked") for k in matching):
-            shaped = next((f"{k} is {tuple(v.shape)}, here {tuple(own[k].shape)}" for k, v in state.items()
-                           if k in own and own[k].shape != v.shape), None)
-            total = len(ckpt.get("state_dict", ckpt))
-            why = f"first size mismatch: {shaped}" if shaped else f"none of its {total} names is this network's"
-            raise CheckpointError(f"{file}: model.init_from matches no tensor of this network ({why}); check "
-                                  "the network's widths (model.network.init_args)")
-        self.network.load_state_dict(matching, strict=False)
-        skipped = len(own) - len(matching)
-        kept = f", kept {skipped} as initialised" if skipped else ""
-        print(f"init_from {file}: loaded {len(matching)} tensors{kept}")
-
-    # -- exact resume ------------------------------------------------------------------------------------------
-    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        """Keep the random states (the training points are drawn from torch's generator) so that a resumed run
-        continues exactly where the saved one was (Lightning saves none)."""
-        name, keys, pos, has_gauss, gauss = np.random.get_state()
-        # plain types and tensors only: Lightning reads checkpoints with torch.load(weights_only=True)
-        checkpoint["rng_states"] = {"torch": torch.get_rng_state(),
-                                    "numpy": [name, torch.from_numpy(keys.astype(np.int64)), pos, has_gauss, gauss],
-                                    "python": random.getstate()}
-        if torch.cuda.is_available() and torch.cuda.is_initialized():
-            checkpoint["rng_states"]["cuda"] = torch.cuda.get_rng_state_all()
-        # the band normalisation the network was trained on, for evaluate / infer (one normalisation everywhere)
-        datamodule = getattr(self._trainer, "datamodule", None) if self._trainer is not None else None
-        if datamodule is not None and hasattr(datamodule, "band_stats"):
-            stats = datamodule.band_stats()
-            checkpoint["band_stats"] = {"lo": torch.from_numpy(np.asarray(stats.lo, dtype=np.float64)),
-                                        "hi": torch.from_numpy(np.asarray(stats.hi, dtype=np.float64)),
-                                        "radiometric": bool(datamodule.hparams.radiometric)}
-
-    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        states = checkpoint.get("rng_states")
-        if not states:
-            return
-        torch.set_rng_state(states["torch"])
-        name, keys, pos, has_gauss, gauss = states["numpy"]
-        np.random.set_state((name, keys.numpy().astype(np.uint32), pos, has_gauss, gauss))
-        random.setstate(states["python"])
-        if "cuda" in states and torch.cuda.is_available() and len(states["cuda"]) == torch.cuda.device_count():
-            torch.cuda.set_rng_state_all(states["cuda"])
+        """``model.init_from``: the matching weights of a checkpoint file or folder of either layout."""
+        file, loaded, kept = load_matching_weights(self.network, path)
+        print(f"init_from {file}: loaded {loaded} tensors" + (f", kept {kept} as initialised" if kept else ""))
 
     def configure_optimizers(self) -> dict[str, Any]:
         optimizer = torch.optim.Adam(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
@@ -388,34 +315,7 @@ class HyKeyLitModule(L.LightningModule):
         self._log_metrics("val", self.val_planar, self.val_pose)
 
     def on_test_epoch_end(self) -> None:
-        self.test_results = self._log_metrics("test", self.test_planar, self.test_pose)
-        self._write_test_pairs()
-
-    def _write_test_pairs(self) -> None:
-        """Every test pair's values (planar metrics per threshold, pose error) to ``<run>/test_pairs.csv`` and,
-        with W&B, a table: any report can resample them without running a model again."""
-        rows = list(self.test_pairs)
-        if self._trainer is not None and self.trainer.world_size > 1 and torch.distributed.is_initialized():
-            gathered: list[Any] = [None] * self.trainer.world_size
-            torch.distributed.all_gather_object(gathered, rows)
-            rows = [r for part in gathered for r in part]
-        if self._trainer is None or not self.trainer.is_global_zero or not rows:
-            return
-        rows.sort(key=lambda r: (r["kind"], r["source"], r["scene"], r["frame0"]))
-        self.test_pair_rows = rows
-        columns = list(dict.fromkeys(k for r in rows for k in r))
-        path = Path(self.trainer.default_root_dir) / "test_pairs.csv"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=columns)
-            writer.writeheader()
-            writer.writerows(rows)
-        from lightning.pytorch.loggers import WandbLogger
-
-        for logger in self.loggers:
-            if isinstance(logger, WandbLogger):
-                logger.log_table(key="test/pairs", columns=columns,
-                                 data=[[r.get(c) for c in columns] for r in rows])
+        self.test_results = self._log_metrics("test", self.test_planar, self.test_pose)  # rows: TestPairTable
 
     # -- images ------------------------------------------------------------------------------------------
     def _log_images(self, batch: dict[str, Any]) -> None:

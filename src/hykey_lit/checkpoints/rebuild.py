@@ -1,0 +1,58 @@
+"""Rebuilding from a checkpoint: a whole LightningModule of fit's (to resume or test it), or the matching
+weights of any checkpoint into a network (``model.init_from``)."""
+
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from .errors import CheckpointError
+from .files import build_network, find_checkpoint, network_weights, read_checkpoint
+
+
+def module_from_checkpoint(cls: type, path: str | Path, map_location: str | torch.device = "cpu") -> Any:
+    """``cls`` (a LightningModule taking ``network=`` and its saved hyper-parameters) rebuilt from a checkpoint
+    of ``fit``, its network from ``hyper_parameters.network_spec``, every weight loaded strictly."""
+    ckpt = read_checkpoint(path, map_location)
+    if "network_spec" not in (ckpt.get("hyper_parameters") or {}):
+        raise CheckpointError(f"{path}: a released HyKey checkpoint holds weights only (no optimizer, loop or "
+                              "config of this project) and cannot be resumed: start from its weights with "
+                              "--model.init_from")
+    hp = dict(ckpt["hyper_parameters"])
+    network = build_network(hp.pop("network_spec"))
+    accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "network", "init_from", "compile"}
+    module = cls(network=network, **{k: v for k, v in hp.items() if k in accepted})
+    try:
+        module.load_state_dict(ckpt["state_dict"])
+    except RuntimeError as err:
+        lines = [line.strip() for line in str(err).splitlines()[1:] if line.strip()]
+        raise CheckpointError(f"{path}: its weights do not fit the network it names ({len(lines)} problems, "
+                              f"first: {lines[0][:200] if lines else err})") from err
+    return module
+
+
+def load_matching_weights(network: nn.Module, path: str | Path) -> tuple[Path, int, int]:
+    """Copy the name- and shape-matching weights of a checkpoint file or folder, of fit's or the released
+    layout, into ``network``; returns (file, tensors loaded, tensors kept as initialised). A checkpoint of which
+    no weight fits is an error: training on from fresh weights is never what ``init_from`` meant (batch-norm
+    step counters, which fit any width, do not count)."""
+    file = find_checkpoint(path)
+    ckpt = read_checkpoint(file, need_network=False)
+    if not isinstance(ckpt, dict):
+        raise CheckpointError(f"{file}: a checkpoint or a state dict was expected, got a {type(ckpt).__name__}")
+    state = network_weights(ckpt)
+    own = network.state_dict()
+    matching = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+    if not any(not k.endswith("num_batches_tracked") for k in matching):
+        shaped = next((f"{k} is {tuple(v.shape)}, here {tuple(own[k].shape)}" for k, v in state.items()
+                       if k in own and own[k].shape != v.shape), None)
+        total = len(ckpt.get("state_dict", ckpt))
+        why = f"first size mismatch: {shaped}" if shaped else f"none of its {total} names is this network's"
+        raise CheckpointError(f"{file}: model.init_from matches no tensor of this network ({why}); check "
+                              "the network's widths (model.network.init_args)")
+    network.load_state_dict(matching, strict=False)
+    return file, len(matching), len(own) - len(matching)
