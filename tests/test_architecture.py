@@ -100,5 +100,20 @@ def test_no_module_imports_one_that_imports_it_back() -> None:
 
 def test_the_checker_sees_an_arrow_up() -> None:
     graph = imports()
-    assert "hykey_lit.data.bands" in graph["hykey_lit.models.base"]  # a real, allowed arrow is found
-    assert LAYERS["models"] > LAYERS["data"]
+    assert "hykey_lit.data.bands" in graph["hykey_lit.models.spectral_input"]  # a real, allowed arrow is found
+    assert "hykey_lit.models.kernels" in graph["hykey_lit.cpu_backend"]  # the registration, downwards
+    assert LAYERS["models"] > LAYERS["data"] and LAYERS["cpu_backend"] > LAYERS["models"]
+
+
+def test_the_models_band_count_is_the_cameras_and_import_hykey_lit_stays_light() -> None:
+    import subprocess
+    import sys
+
+    from hykey_lit.data.bands import N_BANDS
+    from hykey_lit.models.masking import CUBE_BANDS
+
+    assert CUBE_BANDS == N_BANDS
+    # the public entry points (HyKeyNet, load_detector) import neither Lightning nor the generator
+    probe = "import sys, hykey_lit; print(sorted(m for m in ('lightning', 'hykey_lit.synth') if m in sys.modules))"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == "[]", done.stdout + done.stderr

@@ -10,9 +10,9 @@ import os
 # exist before hykey_lit is imported, set it in the environment instead. See docs/decisions.md.
 os.environ.setdefault("THP_MEM_ALLOC_ENABLE", "1")
 
-# the composition root: the CPU kernels register with the network, the generator with the data layer, so that
-# neither lower layer imports the one above it (docs/architecture.md)
-from . import cpu_backend, synth  # noqa: E402, F401 - after the allocator setting above; registered on import
+# the composition root: the CPU kernels register with the network, so that the network does not import them
+# (docs/architecture.md); the generator registers with the data layer when the data layer first needs it
+from . import cpu_backend  # noqa: E402, F401 - after the allocator setting above; registered on import
 from .detector import Detector, load_detector  # noqa: E402
 from .models import HyKeyNet  # noqa: E402
 

@@ -18,7 +18,7 @@ import torch
 from torch import Tensor
 
 from .checkpoints import load_network
-from .data.bands import N_BANDS
+from .models.masking import CUBE_BANDS as N_BANDS
 
 
 class Detector:

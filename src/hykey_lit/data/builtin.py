@@ -1,10 +1,12 @@
 """The built-in synthetic datasets as the data layer sees them: one folder per (preset, seed, generator version)
 in the cache, written once by the provider that ``hykey_lit.synth`` registers on import. The data layer does
-not import the generator (docs/architecture.md); ``import hykey_lit`` wires the two.
+not import the generator's code (docs/architecture.md): it names the plugin module and imports it on first
+use, as a plugin is loaded.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -31,9 +33,14 @@ def register_builtin_data(provider: BuiltinProvider) -> None:
     _provider = provider
 
 
+PROVIDER_MODULE = "hykey_lit.synth"  # registers itself on import: the plugin, named, not imported statically
+
+
 def _require() -> BuiltinProvider:
     if _provider is None:
-        raise ConfigError("data.synthetic: no built-in data provider is registered (import hykey_lit.synth)")
+        importlib.import_module(PROVIDER_MODULE)  # the generator pulls in its renderer: only when asked for
+    if _provider is None:
+        raise ConfigError(f"data.synthetic: {PROVIDER_MODULE} registered no built-in data provider")
     return _provider
 
 

@@ -6,9 +6,8 @@ from __future__ import annotations
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ..data.bands import N_BANDS
 from .dkd import detect_keypoints, sample_descriptors
-from .masking import intensity_mask
+from .masking import CUBE_BANDS, intensity_mask
 
 
 class DenseKeypointNet(nn.Module):
@@ -52,7 +51,7 @@ class DenseKeypointNet(nn.Module):
         validity mask of the unpadded input (docs/protocol.md, Normalisation and the validity mask; Network)."""
         h, w = x.shape[-2:]
         # of the cube's bands, whatever the network sees (a camera frame stacked after them included)
-        valid = intensity_mask(x[:, :N_BANDS], self.mask_min, self.mask_max)
+        valid = intensity_mask(x[:, :CUBE_BANDS], self.mask_min, self.mask_max)
         if self.view is not None:
             x = self.view(x)
         pad_h, pad_w = -h % self.pad_multiple, -w % self.pad_multiple

@@ -10,6 +10,9 @@ MASK_MIN_MEAN = 0.01
 MASK_MAX_MEAN = 0.95
 
 
+# the camera's bands (data.bands.N_BANDS; a test keeps the two equal): models do not import the data package
+CUBE_BANDS = 16
+
 def intensity_mask(x: Tensor, low: float = MASK_MIN_MEAN, high: float = MASK_MAX_MEAN) -> Tensor:
     """Validity mask of a normalised cube.
 
