@@ -9,6 +9,7 @@ import numpy as np
 import torch
 from kornia.geometry.conversions import quaternion_to_rotation_matrix, rotation_matrix_to_quaternion
 
+from ..geometry.camera import relative_pose  # noqa: F401 - where data users have found it
 from .errors import SceneError, read_csv_rows
 
 QUATERNION_NORM_TOLERANCE = 1e-3
@@ -69,10 +70,3 @@ def write_poses(path: str | Path, poses: dict[int, np.ndarray]) -> None:
         for fid, mat, q in zip(ids, mats, quats):
             flat = "[" + " ".join(f"{v:.10g}" for v in mat.reshape(-1)) + "]"
             writer.writerow([fid, *(f"{v:.10g}" for v in mat[:3, 3]), *(f"{v:.10g}" for v in q), flat])
-
-
-def relative_pose(cam_to_world_a: np.ndarray, cam_to_world_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(R_ab, t_ab) with X_b = R_ab X_a + t_ab, from two camera-to-world poses (docs/protocol.md, Dataset format)."""
-    r_a, c_a = cam_to_world_a[:3, :3], cam_to_world_a[:3, 3]
-    r_b, c_b = cam_to_world_b[:3, :3], cam_to_world_b[:3, 3]
-    return r_b.T @ r_a, r_b.T @ (c_a - c_b)

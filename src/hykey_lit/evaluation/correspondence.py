@@ -8,20 +8,7 @@ from typing import Any
 import numpy as np
 
 from ..data.scene import Scene
-
-
-def project_with_depth(points: np.ndarray, depth0: np.ndarray, k0: np.ndarray, k2: np.ndarray, r: np.ndarray,
-                       t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(N, 2) pixels of view 0 -> their (N, 2) pixels in view 2, z in view 2, and whether depth was known."""
-    h, w = depth0.shape
-    u = np.clip(np.round(points[:, 0]).astype(int), 0, w - 1)
-    v = np.clip(np.round(points[:, 1]).astype(int), 0, h - 1)
-    z = depth0[v, u].astype(np.float64)
-    known = z > 0
-    rays = np.concatenate([points, np.ones((len(points), 1))], axis=1) @ np.linalg.inv(k0).T
-    cam2 = (rays * z[:, None]) @ r.T + t
-    pix = cam2 @ k2.T
-    return pix[:, :2] / np.where(np.abs(pix[:, 2:]) < 1e-12, 1e-12, pix[:, 2:]), cam2[:, 2], known
+from ..geometry.camera import project_with_depth
 
 
 def visible_in(depth2: np.ndarray, points: np.ndarray, z: np.ndarray, tolerance: float = 0.02) -> np.ndarray:

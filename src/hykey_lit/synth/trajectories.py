@@ -6,22 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-
-def look_at(centre: np.ndarray, target: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
-    """Camera-to-world pose of a camera at ``centre`` looking at ``target``; ``up`` (default world +y) appears
-    up in the image."""
-    up = np.array([0.0, 1.0, 0.0]) if up is None else up
-    z = target - centre
-    z = z / np.linalg.norm(z)
-    y = -(up - np.dot(up, z) * z)
-    if np.linalg.norm(y) < 1e-9:  # looking along ``up``: any perpendicular will do
-        y = np.cross(z, [1.0, 0.0, 0.0])
-    y = y / np.linalg.norm(y)
-    x = np.cross(y, z)
-    pose = np.eye(4)
-    pose[:3, :3] = np.stack([x, y, z], axis=1)
-    pose[:3, 3] = centre
-    return pose
+from ..geometry.camera import look_at
 
 
 def hemisphere_sweep(target: np.ndarray, radius: float, n: int, rng: np.random.Generator,
