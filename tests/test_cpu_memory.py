@@ -55,12 +55,14 @@ def _faults(memory: str, order: str = "hykey-first", huge_pages: str | None = No
 
 
 @needs_glibc
+@pytest.mark.slow  # a subprocess that faults in gigabytes: the full lane
 @pytest.mark.skipif(_thp_mode() != "madvise", reason="small pages must be the kernel's default")
 def test_kept_memory_is_reused_without_page_faults() -> None:
     assert _faults("system", huge_pages="0") > PAGES // 2  # glibc's default: faulted in afresh, page by page
     assert _faults("keep", huge_pages="0") < PAGES // 20
 
 
+@pytest.mark.slow  # a subprocess that faults in gigabytes: the full lane
 @pytest.mark.skipif(_thp_mode() not in ("madvise", "always"), reason="the kernel offers no transparent huge pages")
 def test_importing_hykey_lit_backs_large_tensors_with_huge_pages() -> None:
     assert _faults("system", "hykey-first") < PAGES // 20  # 2 MB pages: 1/512 of the faults
