@@ -13,6 +13,7 @@ import torch
 from helpers import write_released_checkpoint, write_released_folder
 from hykey_lit import HyKeyNet, load_detector
 from hykey_lit.checkpoints import CheckpointError, find_checkpoint, read_checkpoint
+from hykey_lit.checkpoints.pickle_guard import guarded_pickle_module
 from hykey_lit.export import main as export_main
 from hykey_lit.training import HyKeyLitModule
 
@@ -167,3 +168,19 @@ def test_fit_checkpoints_and_released_ones_export_both_ways(tmp_path: Path) -> N
     assert not list((tmp_path / "out").glob(".*partial*"))
     with pytest.raises(SystemExit, match="error: .*missing.ckpt: no such checkpoint"):
         export_main([str(tmp_path / "missing.ckpt"), "--to", "reference", str(tmp_path / "x.ckpt")])
+
+
+def test_harmless_unknown_objects_stand_in_and_are_described(tmp_path: Path) -> None:
+    """A path or a numpy scalar in hyper_parameters (what other trainers pickle) is not refused: it becomes an
+    inert stand-in, and the weights load."""
+    import numpy as np
+
+    net = _network()
+    path = write_released_checkpoint(tmp_path / "r.ckpt", net)
+    ckpt = torch.load(path, weights_only=False, pickle_module=guarded_pickle_module())
+    ckpt["hyper_parameters"].pop("lr_scheduler")
+    ckpt["hyper_parameters"].update(debug_dir=tmp_path / "debug", scale=np.float64(0.5))
+    torch.save(ckpt, tmp_path / "extra.ckpt")
+    hparams = read_checkpoint(tmp_path / "extra.ckpt")["hyper_parameters"]
+    assert "PosixPath" in repr(hparams["debug_dir"]) and "not loaded" in repr(hparams["debug_dir"])
+    assert load_detector(tmp_path / "extra.ckpt").network.dim == 32

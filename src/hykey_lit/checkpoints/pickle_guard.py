@@ -36,7 +36,7 @@ _PLAIN_BUILTINS = {t.__name__: t for t in (list, dict, tuple, int, float, str, b
 # Names a checkpoint has no business naming: a stand-in would hide an attack, so the file is refused.
 _FORBIDDEN_MODULES = {"os", "posix", "nt", "subprocess", "sys", "shutil", "socket", "importlib", "runpy", "code",
                       "codeop", "ctypes", "pickle", "_pickle", "marshal", "pty", "signal", "webbrowser", "urllib",
-                      "http", "multiprocessing", "threading", "asyncio", "io", "pathlib", "tempfile", "operator",
+                      "http", "multiprocessing", "threading", "asyncio", "io", "tempfile", "operator",
                       "inspect", "types"}
 _FORBIDDEN_BUILTINS = {"eval", "exec", "compile", "open", "getattr", "setattr", "delattr", "__import__", "globals",
                        "locals", "vars", "input", "breakpoint", "help", "memoryview", "type", "object", "super"}
