@@ -3,6 +3,9 @@ to the camera's bands against hand-computed band integrals; open_scene's refusal
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import cv2
@@ -242,3 +245,122 @@ def test_a_conversion_refused_half_way_leaves_no_scene(tmp_path: Path, capsys: p
     assert "--wavelengths '400:720:0': start:stop:step needs start < stop and a step > 0" in capsys.readouterr().err
     assert _convert([str(video), "--out", str(out), "--wavelengths", wavelengths, "--gain", "-5"]) == 2
     assert "--gain -5: counts per unit signal must be > 0" in capsys.readouterr().err
+
+
+def _envi_frames(folder: Path, wavelength_lists: list[np.ndarray], dtype: type = np.float32) -> list[Path]:
+    import spectral.io.envi as envi
+
+    folder.mkdir()
+    headers = []
+    for i, wl in enumerate(wavelength_lists):
+        cube = _texture(16, 16, len(wl), seed=i).astype(dtype)
+        headers.append(folder / f"frame{i}.hdr")
+        envi.save_image(str(headers[-1]), cube, metadata={"wavelength": [f"{v:g}" for v in wl]}, force=True)
+    return headers
+
+
+def _case_envi_wavelengths_differ(tmp: Path) -> tuple[list[str], str]:
+    wl = np.arange(420.0, 721.0, 10.0)
+    _envi_frames(tmp / "video", [wl, wl, wl + 3.0])
+    return [str(tmp / "video")], "frame2.hdr: wavelengths differ from those of frame0.hdr (423 nm)"
+
+
+def _case_envi_truncated(tmp: Path) -> tuple[list[str], str]:
+    (header,) = _envi_frames(tmp / "video", [np.arange(420.0, 721.0, 10.0)])
+    data = header.with_suffix(".img")
+    data.write_bytes(data.read_bytes()[:1000])
+    return [str(header)], "frame0.img: holds 1,000 bytes, but the header frame0.hdr promises 16 lines x 16 samples"
+
+
+def _case_envi_wrong_data_type(tmp: Path) -> tuple[list[str], str]:
+    (header,) = _envi_frames(tmp / "video", [np.arange(420.0, 721.0, 10.0)])
+    text = header.read_text()
+    header.write_text(text.replace("data type = 4", "data type = 5"))  # float32 data said to be float64
+    return [str(header)], "frame0.img: holds 31,744 bytes, but the header frame0.hdr promises"
+
+
+def _case_png_bit_depths_mixed(tmp: Path) -> tuple[list[str], str]:
+    bands = tmp / "pngs"
+    bands.mkdir()
+    counts = (_texture(8, 8, 16) * 4000).astype(np.uint16)
+    for b, nm in enumerate(WAVELENGTHS_NM):
+        image = counts[..., b] if b != 5 else (counts[..., b] // 16).astype(np.uint8)
+        cv2.imwrite(str(bands / f"band_{nm:.0f}nm.png"), image)
+    return [str(bands)], "band_506nm.png: 8-bit image among the 16-bit bands of band_459nm.png"
+
+
+def _case_float_counts(tmp: Path) -> tuple[list[str], str]:
+    np.save(tmp / "counts.npy", np.rint(_texture(8, 8, 16) * 1000).astype(np.float32))
+    return [str(tmp / "counts.npy"), "--wavelengths", ",".join(f"{v:.2f}" for v in WAVELENGTHS_NM)], \
+        "counts.npy: floating-point values up to 600 (whole numbers, like counts)"
+
+
+def _case_radiance(tmp: Path) -> tuple[list[str], str]:
+    np.save(tmp / "radiance.npy", (_texture(8, 8, 16) * 37.3).astype(np.float32))
+    return [str(tmp / "radiance.npy"), "--wavelengths", ",".join(f"{v:.2f}" for v in WAVELENGTHS_NM)], \
+        "not reflectance's 0-1): say what they are with --values counts"
+
+
+def _case_zero_band(tmp: Path) -> tuple[list[str], str]:
+    cube = _texture(8, 8, 31)
+    cube[..., 9] = 0.0
+    np.save(tmp / "dead.npy", cube)
+    return [str(tmp / "dead.npy"), "--wavelengths", "420:720:10"], "dead.npy: input band 9 (510 nm) is zero in every"
+
+
+CONVERTER_CASES = {f.__name__[len("_case_"):]: f for f in (
+    _case_envi_wavelengths_differ, _case_envi_truncated, _case_envi_wrong_data_type, _case_png_bit_depths_mixed,
+    _case_float_counts, _case_radiance, _case_zero_band)}
+
+
+@pytest.mark.parametrize("case", sorted(CONVERTER_CASES))
+def test_converter_refuses_silent_mistakes_in_one_line_naming_the_file(case: str, tmp_path: Path,
+                                                                      capsys: pytest.CaptureFixture) -> None:
+    argv, expected = CONVERTER_CASES[case](tmp_path)
+    out = tmp_path / "out"
+    assert _convert([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("error: "), err
+    assert expected in err, err
+    assert not out.exists()  # refused while planning or reading: nothing written
+
+
+def test_float_cubes_convert_once_their_values_are_named(tmp_path: Path) -> None:
+    """What auto refuses converts when said: counts as counts, a radiance scale as reflectance (gain fitted)."""
+    wl = ",".join(f"{v:.2f}" for v in WAVELENGTHS_NM)
+    counts = np.rint(_texture(8, 8, 16) * 1000).astype(np.float32)
+    np.save(tmp_path / "counts.npy", counts)
+    assert _convert([str(tmp_path / "counts.npy"), "--wavelengths", wl, "--values", "counts", "--bit-depth", "10",
+                     "--out", str(tmp_path / "a")]) == 0
+    np.testing.assert_array_equal(np.load(tmp_path / "a" / "counts" / "HSI" / "00000000.npy"), counts.astype(np.uint16))
+    np.save(tmp_path / "radiance.npy", _texture(8, 8, 16) * 37.3)
+    assert _convert([str(tmp_path / "radiance.npy"), "--wavelengths", wl, "--values", "reflectance",
+                     "--out", str(tmp_path / "b")]) == 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("unshare") is None, reason="needs unshare (util-linux) for a small tmpfs")
+def test_a_conversion_onto_a_full_disk_leaves_no_partial_scene(tmp_path: Path) -> None:
+    """On a 320 kB tmpfs (a user-namespace mount, no root needed) a 128 kB scene converts, a 384 kB one cannot: the
+    command says so in one line, exit 2, and leaves the first scene whole and no partial folder."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    wavelengths = ",".join(f"{v:.2f}" for v in WAVELENGTHS_NM)
+    for name, frames in (("small", 1), ("large", 3)):
+        (tmp_path / name).mkdir()
+        for i in range(frames):
+            np.save(tmp_path / name / f"{i}.npy", (_texture(64, 64, 16, seed=i) * 900).astype(np.uint16))
+    convert = f"{sys.executable} -m hykey_lit.data.convert --no-progress --wavelengths {wavelengths} --out {disk}/out"
+    script = (f"mount -t tmpfs -o size=320k tmpfs {disk} && {convert} {tmp_path}/small > /dev/null && "
+              f"{{ {convert} {tmp_path}/large > /dev/null; echo rc=$?; ls -A {disk}/out; "
+              f"python3 -c 'import numpy, sys; print(numpy.load(sys.argv[1]).shape)' {disk}/out/small/HSI/00000000.npy; }}")
+    done = subprocess.run(["unshare", "-rm", "sh", "-c", script], capture_output=True, text=True, timeout=300)
+    if done.returncode and "mount" in done.stderr:
+        pytest.skip(f"no user-namespace tmpfs here: {done.stderr.strip()[:200]}")
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.split()
+    assert lines[0] == "rc=2"
+    assert sorted(lines[1:-3]) == ["band_stats.npz", "small", "splits"]  # no "large", no hidden partial
+    assert " ".join(lines[-3:]) == "(64, 64, 16)"
+    (error,) = done.stderr.strip().splitlines()
+    assert error.startswith("error: ") and "No space left on device" in error

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable
@@ -184,3 +185,33 @@ def test_silent_data_now_speaks(tmp_path: Path) -> None:
         warnings.simplefilter("always")
         open_scene(other, check_values=False)
     assert any("frame ids are missing" in str(w.message) for w in caught)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("unshare") is None, reason="needs unshare (util-linux) for a read-only mount")
+def test_a_study_on_a_read_only_disk_reports_and_refuses_to_run_in_one_line(tmp_path: Path) -> None:
+    """status and report read the study without writing (a shared read-only database serves); run says in one
+    line that the storage cannot be written. Root ignores file permissions, hence a read-only bind mount."""
+    from hykey_lit.sweep.spec import load_spec
+    from hykey_lit.sweep.study import open_study
+
+    disk = tmp_path / "ro"
+    disk.mkdir()
+    spec = tmp_path / "s.yaml"
+    spec.write_text(f"name: s\nbase: tiny\nmetric: val/score\nstorage: sqlite:///{disk}/s.db\nbudget: {{trials: 1}}\n"
+                    "search:\n  model.lr: {type: float, low: 0.001, high: 0.1}\n")
+    open_study(load_spec(spec))
+    sweep = f"{sys.executable} -m hykey_lit.sweep"
+    script = (f"mount --bind {disk} {disk} && mount -o remount,ro,bind {disk} && "
+              f"{{ {sweep} status {spec}; echo rc=$?; {sweep} report {spec} --out {tmp_path}/report --no-wandb "
+              f"> /dev/null; echo rc=$?; {sweep} run {spec}; echo rc=$?; }}")
+    done = subprocess.run(["unshare", "-rm", "sh", "-c", script], capture_output=True, text=True, timeout=300)
+    if done.returncode and "mount" in done.stderr:
+        pytest.skip(f"no user-namespace mount here: {done.stderr.strip()[:200]}")
+    codes = [line for line in done.stdout.splitlines() if line.startswith("rc=")]
+    assert codes == ["rc=0", "rc=0", "rc=2"], done.stdout + done.stderr
+    assert "study s-tiny" in done.stdout and (tmp_path / "report" / "table.md").exists()
+    errors = [line for line in done.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert f"sqlite:///{disk}/s.db: the study's storage cannot be used" in errors[0]
+    assert "readonly database" in errors[0] and "writable" in errors[0]

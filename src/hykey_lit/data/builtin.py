@@ -6,12 +6,17 @@ use, as a plugin is loaded.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
-from collections.abc import Callable
+import random
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+import torch
 
 from ..config_checks import ConfigError
 
@@ -54,9 +59,27 @@ def builtin_folder(preset: str, seed: int, cache_dir: str | Path | None = None) 
     return cache_folder(cache_dir) / f"synth-{preset}-seed{seed}-v{_require().version}"
 
 
+@contextlib.contextmanager
+def global_state_kept() -> Iterator[None]:
+    """Python's, numpy's and torch's global random states and torch's thread count as they were on entry.
+
+    Provisioning runs after ``seed_everything``: a run whose data were generated in its own process must train
+    as one that found them cached (docs/decisions.md), whatever a provider draws or sets."""
+    states = random.getstate(), np.random.get_state(), torch.get_num_threads()
+    with torch.random.fork_rng(devices=[]):
+        try:
+            yield
+        finally:
+            random.setstate(states[0])
+            np.random.set_state(states[1])
+            torch.set_num_threads(states[2])
+
+
 def provision(folder: Path, preset: str, seed: int) -> None:
-    """Write the built-in dataset into ``folder`` unless a complete one is there."""
+    """Write the built-in dataset into ``folder`` unless a complete one is there; the global random states
+    are left as they were (``global_state_kept``)."""
     if (folder / "complete").exists():
         return
     print(f"generating the {preset!r} synthetic dataset into {folder} (once)")
-    _require().write(folder, preset, seed)
+    with global_state_kept():
+        _require().write(folder, preset, seed)

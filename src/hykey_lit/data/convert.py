@@ -49,12 +49,36 @@ class Plan:
     values: Values
     bit_depth: int | None
     matrix: np.ndarray
+    given: np.ndarray | None  # --wavelengths, if given: every frame is read with it, else with its own list
+
+
+REFLECTANCE_MAX = 1.5  # reflectance is 0-1; specular highlights overshoot a little
 
 
 def _values_of(cube: SpectralCube, choice: str) -> Values:
     if choice != "auto":
         return choice  # type: ignore[return-value]
-    return "counts" if cube.integer else "reflectance"
+    if cube.integer:
+        return "counts"
+    top = float(cube.data.max())
+    if top > REFLECTANCE_MAX:  # floats are reflectance only in 0-1: counts or a radiance scale must be said
+        whole = bool(np.all(np.mod(cube.data[..., :: max(1, cube.data.shape[-1] // 4)], 1) == 0))
+        guess = "whole numbers, like counts" if whole else "not reflectance's 0-1"
+        raise SceneError(cube.path, f"floating-point values up to {top:g} ({guess}): say what they are with "
+                                    "--values counts (and --bit-depth) or --values reflectance (any scale: the gain "
+                                    "is fitted)")
+    return "reflectance"
+
+
+def _check_bands(cube: SpectralCube, matrix: np.ndarray) -> None:
+    """An input band that feeds the camera's bands but is zero in every pixel is a missing band, not a dark
+    scene: refused, as ``open_scene`` refuses a constant camera band."""
+    feeds = np.abs(matrix).sum(axis=0) > 0
+    dead = np.flatnonzero(feeds & (cube.data.reshape(-1, cube.data.shape[-1]).max(axis=0) == 0))
+    if dead.size:
+        bands = ", ".join(f"{i} ({cube.wavelengths[i]:g} nm)" for i in dead[:4]) + (" ..." if dead.size > 4 else "")
+        raise SceneError(cube.path, f"input band {bands} is zero in every pixel (a missing band?); the camera's "
+                                    "bands are resampled from it")
 
 
 def _bit_depth(cube: SpectralCube, given: int | None) -> int:
@@ -73,14 +97,21 @@ def _camera_signal(plan: Plan, cube: SpectralCube) -> np.ndarray:
     return to_camera_bands(data, plan.matrix)
 
 
-def _read(path: Path, args: argparse.Namespace, wavelengths: np.ndarray | None, first: SpectralCube | None
-          ) -> SpectralCube:
-    cube = read_cube(path, wavelengths, args.key)
-    if first is not None:
-        if cube.data.shape != first.data.shape:
-            raise SceneError(path, f"shape {cube.data.shape}, expected {first.data.shape} like {first.path.name}")
-        if not np.allclose(cube.wavelengths, first.wavelengths):
-            raise SceneError(path, f"wavelengths differ from those of {first.path.name}")
+def _read(path: Path, args: argparse.Namespace, plan: Plan) -> SpectralCube:
+    """A later frame of ``plan``'s scene, read with its own wavelength list (or --wavelengths) and checked
+    against the first frame's."""
+    first = plan.cube
+    cube = read_cube(path, plan.given, args.key)
+    if cube.data.shape != first.data.shape:
+        raise SceneError(path, f"shape {cube.data.shape}, expected {first.data.shape} like {first.path.name}")
+    if cube.wavelengths.shape != first.wavelengths.shape or not np.allclose(cube.wavelengths, first.wavelengths):
+        at = (f"{len(cube.wavelengths)} bands" if cube.wavelengths.shape != first.wavelengths.shape else
+              f"{cube.wavelengths[np.argmax(np.abs(cube.wavelengths - first.wavelengths))]:g} nm")
+        raise SceneError(path, f"wavelengths differ from those of {first.path.name} ({at}): one sampling per scene")
+    if cube.integer != first.integer:
+        raise SceneError(path, f"{cube.data.dtype} values, {first.path.name} holds {first.data.dtype}: one kind of "
+                               "value per scene")
+    _check_bands(cube, plan.matrix)
     return cube
 
 
@@ -92,7 +123,7 @@ def plan_scenes(args: argparse.Namespace) -> list[Plan]:
     for given in args.inputs:
         path = Path(given)
         frames = cube_inputs(path)
-        cube = _read(frames[0], args, wavelengths, None)
+        cube = read_cube(frames[0], wavelengths, args.key)
         name = args.scene or (path.stem if path.is_file() else path.name)
         if name in names:
             raise SceneError(path, f"two inputs would both become scene {name!r}: rename one")
@@ -105,7 +136,8 @@ def plan_scenes(args: argparse.Namespace) -> list[Plan]:
         # one bit depth per scene (inferred from its first frame unless given): later frames are checked against
         # it, so a dim frame of a 12-bit video is not scaled as if it were 10-bit
         depth = _bit_depth(cube, args.bit_depth) if values == "counts" else None
-        plans.append(Plan(name, frames, cube, values, depth, matrix))
+        _check_bands(cube, matrix)
+        plans.append(Plan(name, frames, cube, values, depth, matrix, wavelengths))
     return plans
 
 
@@ -117,7 +149,7 @@ def auto_gain(plans: list[Plan], args: argparse.Namespace) -> float:
         if plan.values != "reflectance":
             continue
         for path in plan.frames:
-            signal = _camera_signal(plan, _read(path, args, plan.cube.wavelengths, plan.cube)).reshape(-1, N_BANDS)
+            signal = _camera_signal(plan, _read(path, args, plan)).reshape(-1, N_BANDS)
             samples.append(signal[rng.choice(len(signal), min(_SAMPLE_PIXELS, len(signal)), replace=False)])
     if not samples:
         return 1.0
@@ -178,7 +210,7 @@ def _write_scene(plan: Plan, scene: Path, gain: float, args: argparse.Namespace,
     writer = SceneWriter(scene)
     saturated = 0.0
     for i, path in enumerate(plan.frames):
-        signal = _camera_signal(plan, _read(path, args, plan.cube.wavelengths, plan.cube))
+        signal = _camera_signal(plan, _read(path, args, plan))
         counts = signal if plan.values == "counts" else DARK_COUNTS + gain * signal
         saturated += float((counts >= COUNT_MAX).mean()) / len(plan.frames)
         frame = quantise_counts(counts)

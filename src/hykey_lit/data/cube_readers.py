@@ -127,8 +127,26 @@ def _envi(path: Path) -> tuple[np.ndarray, np.ndarray | None, str]:
         image = envi.open(str(path))
     except Exception as exc:  # spectral raises its own error types for a missing or bad data file
         raise SceneError(path, f"ENVI: {exc}") from exc
+    _check_envi_size(path, image)
     wl = image.metadata.get("wavelength")
     return np.asarray(image.load()), None if wl is None else np.array([float(v) for v in wl]), "envi"
+
+
+def _check_envi_size(header: Path, image: object) -> None:
+    """The data file holds the bytes its header promises: a truncated file, or a ``data type`` of the wrong
+    width, is refused here (``spectral`` would fail half way through ``load`` with an EOFError)."""
+    data_file = Path(image.fid.name)  # type: ignore[attr-defined]
+    rows, cols, bands, width, offset = (int(getattr(image, k)) for k in
+                                        ("nrows", "ncols", "nbands", "sample_size", "offset"))
+    need = offset + rows * cols * bands * width
+    have = data_file.stat().st_size
+    promise = (f"the header {header.name} promises {rows} lines x {cols} samples x {bands} bands of "
+               f"{width}-byte values ({need:,} bytes)")
+    if have < need:
+        raise SceneError(data_file, f"holds {have:,} bytes, but {promise}: truncated, or the wrong 'data type'")
+    if have >= 2 * need:
+        raise SceneError(data_file, f"holds {have:,} bytes, at least twice what {promise}: the wrong 'data type' "
+                                    "or dimensions?")
 
 
 def _band_images(folder: Path, wavelengths: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None, str]:
@@ -142,6 +160,9 @@ def _band_images(folder: Path, wavelengths: np.ndarray | None) -> tuple[np.ndarr
             raise SceneError(f, f"a band image must be single-channel, got shape {image.shape}")
         if bands and image.shape != bands[0].shape:
             raise SceneError(f, f"shape {image.shape}, expected {bands[0].shape} like {files[0].name}")
+        if bands and image.dtype != bands[0].dtype:  # one scale per cube: an 8-bit band is not a 16-bit one
+            raise SceneError(f, f"{_depth(image)} image among the {_depth(bands[0])} bands of {files[0].name}: "
+                                "one bit depth per cube (convert them alike first)")
         bands.append(image)
         names.append(f.stem)
     wl = None
@@ -154,6 +175,10 @@ def _band_images(folder: Path, wavelengths: np.ndarray | None) -> tuple[np.ndarr
         order = np.argsort(wl, kind="stable")  # files named by wavelength sort by number, not by text
         bands, wl = [bands[i] for i in order], wl[order]
     return np.stack(bands, axis=-1), wl, "bands"
+
+
+def _depth(image: np.ndarray) -> str:
+    return f"{8 * image.dtype.itemsize}-bit" if image.dtype.kind in "ui" else f"{image.dtype} (floating-point)"
 
 
 def _wavelengths_in(mapping: dict) -> np.ndarray | None:

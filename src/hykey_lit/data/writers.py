@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -24,6 +25,17 @@ from .poses import pose_quaternions, write_poses
 from .rgb import REGISTRATION, REGISTRATION_INVERSE, RGB_FOLDER
 
 MAX_COUNT = 1023  # 10-bit sensor
+
+
+def save_array(path: Path, array: np.ndarray) -> None:
+    """``np.save``, with a full disk reported as the OS says it (numpy's own write says only "65536 requested
+    and 28608 written") and naming the file."""
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    try:
+        Path(path).write_bytes(buffer.getbuffer())
+    except OSError as err:
+        raise OSError(err.errno, err.strerror or str(err), str(path)) from err
 
 
 def quantise_counts(values: np.ndarray | torch.Tensor) -> np.ndarray:
@@ -51,8 +63,8 @@ def write_calibration_folder(root: str | Path, calibration: CameraCalibration,
         write_stereo_calibration(folder / STEREO_CALIBRATION, stereo)
     if rgb_to_hsi is not None:
         (folder / REGISTRATION).parent.mkdir(parents=True, exist_ok=True)
-        np.save(folder / REGISTRATION, np.asarray(rgb_to_hsi, dtype=np.float64))
-        np.save(folder / REGISTRATION_INVERSE, np.linalg.inv(np.asarray(rgb_to_hsi, dtype=np.float64)))
+        save_array(folder / REGISTRATION, np.asarray(rgb_to_hsi, dtype=np.float64))
+        save_array(folder / REGISTRATION_INVERSE, np.linalg.inv(np.asarray(rgb_to_hsi, dtype=np.float64)))
     return folder / HSI_CALIBRATION
 
 
@@ -79,7 +91,7 @@ class SceneWriter:
                   rgb_pose: np.ndarray | None = None) -> None:
         """One HSI frame (a raw mosaic or a cube) and what goes with it; ``rgb`` is the RGB camera's raw 8-bit
         Bayer frame (``RGB/``), ``rgb_pose`` its camera-to-world pose (``rgb_poses.csv``)."""
-        np.save(self.path / "HSI" / f"{frame_id:08d}.npy", frame)
+        save_array(self.path / "HSI" / f"{frame_id:08d}.npy", frame)
         if exposure_us is not None:
             row: dict[str, float] = {"frame_id": frame_id, "camera_exposure_hsi": exposure_us}
             if rgb is not None:
@@ -95,10 +107,10 @@ class SceneWriter:
             self._poses[frame_id] = np.asarray(pose, dtype=np.float64)
         if depth is not None:
             (self.path / "depth").mkdir(exist_ok=True)
-            np.save(self.path / "depth" / f"{frame_id:08d}.npy", depth.astype(np.float32))
+            save_array(self.path / "depth" / f"{frame_id:08d}.npy", depth.astype(np.float32))
         if rgb is not None:
             (self.path / RGB_FOLDER).mkdir(exist_ok=True)
-            np.save(self.path / RGB_FOLDER / f"{frame_id:08d}.npy", np.asarray(rgb, dtype=np.uint8))
+            save_array(self.path / RGB_FOLDER / f"{frame_id:08d}.npy", np.asarray(rgb, dtype=np.uint8))
         if rgb_pose is not None:
             self._rgb_poses[frame_id] = np.asarray(rgb_pose, dtype=np.float64)
 
@@ -112,9 +124,9 @@ class SceneWriter:
         if self._rgb_poses:
             write_poses(self.path / "rgb_poses.csv", self._rgb_poses)
         if white is not None:
-            np.save(self.path / f"white_{int(reference_exposure_us)}_ref.npy", white)
+            save_array(self.path / f"white_{int(reference_exposure_us)}_ref.npy", white)
         if dark is not None:
-            np.save(self.path / f"dark_{int(reference_exposure_us)}_ref.npy", dark)
+            save_array(self.path / f"dark_{int(reference_exposure_us)}_ref.npy", dark)
         return self.path
 
 

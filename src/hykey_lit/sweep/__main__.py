@@ -21,7 +21,7 @@ from typing import Any
 
 from ..config_checks import ConfigError
 from .spec import SCALES, SweepSpec, SweepSpecError, load_spec
-from .study import enqueue_grid, open_study
+from .study import enqueue_grid, open_study, read_study
 from .trial_config import parse_sets, trial_config
 
 
@@ -168,10 +168,10 @@ def _main(argv: list[str] | None = None) -> int:
             print(f"{spec.name}: no study yet ({db} does not exist; `sweep run` creates it)")
             return 0
     if args.command == "status":
-        print(status_text(spec, open_study(spec, args.scale, args.storage)))
+        print(status_text(spec, read_study(spec, args.scale, args.storage)))
         return 0
     if args.command == "report":
-        study = open_study(spec, args.scale, args.storage)
+        study = read_study(spec, args.scale, args.storage)
         out = args.out or Path(spec.runs_dir) / study.study_name / "report"
         paths = write_report(spec, study, out, log_wandb=not args.no_wandb)
         print(paths["markdown"].read_text())

@@ -54,13 +54,16 @@ def serialise_sqlite_transactions(engine: sqlalchemy.engine.Engine) -> None:
     engine.dispose()  # connections opened before the listeners (schema set-up) leave the pool
 
 
-def make_storage(spec: SweepSpec, url: str | None = None) -> RDBStorage:
+def make_storage(spec: SweepSpec, url: str | None = None, read_only: bool = False) -> RDBStorage:
+    """The study's storage; ``read_only`` (``status``, ``report``) takes no write lock, so that a study on a
+    read-only disk or a database the user may only read can still be reported."""
     url = url or spec.storage
     engine_kwargs: dict[str, Any] = {}
     sqlite = url.startswith("sqlite:///")
     if sqlite:
         path = Path(url[len("sqlite:///"):])
-        path.parent.mkdir(parents=True, exist_ok=True)
+        if not read_only:
+            path.parent.mkdir(parents=True, exist_ok=True)
         # several local workers write to one file: wait for the lock instead of failing at once
         engine_kwargs["connect_args"] = {"timeout": 120}
     else:
@@ -69,7 +72,7 @@ def make_storage(spec: SweepSpec, url: str | None = None) -> RDBStorage:
     storage = RDBStorage(url, engine_kwargs=engine_kwargs, heartbeat_interval=spec.heartbeat_interval,
                          grace_period=spec.grace_period,
                          heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=spec.max_retry))
-    if sqlite:
+    if sqlite and not read_only:
         serialise_sqlite_transactions(storage.engine)
     return storage
 
@@ -81,6 +84,25 @@ def _pruner(spec: SweepSpec) -> optuna.pruners.BasePruner:
                                        n_warmup_steps=int(spec.pruner.get("n_warmup_steps", 1)))
 
 
+def _storage_refusal(url: str, err: Exception, read_only: bool) -> SweepSpecError:
+    cause = err.__cause__ or err.__context__ or err
+    need = "readable" if read_only else "writable"
+    return SweepSpecError(f"{url}: the study's storage cannot be used ({' '.join(str(cause).split())[:200]}); "
+                          f"check that the file is a study database and {need}, or that the server is reachable")
+
+
+def read_study(spec: SweepSpec, scale: str | None = None, storage: str | None = None) -> optuna.Study:
+    """Load the study to read it (``status``, ``report``): nothing is written, so a read-only database serves;
+    a study that is not there yet is created as ``open_study`` would."""
+    url = storage or spec.storage
+    try:
+        return optuna.load_study(study_name=study_name(spec, scale), storage=make_storage(spec, storage, True))
+    except KeyError:
+        return open_study(spec, scale, storage)
+    except (optuna.exceptions.StorageInternalError, sqlalchemy.exc.SQLAlchemyError) as err:
+        raise _storage_refusal(url, err, read_only=True) from err
+
+
 def open_study(spec: SweepSpec, scale: str | None = None, storage: str | None = None) -> optuna.Study:
     """Create (or load) the study. Grid sweeps use their cells as a categorical ``cell`` parameter."""
     name = study_name(spec, scale)
@@ -90,10 +112,7 @@ def open_study(spec: SweepSpec, scale: str | None = None, storage: str | None = 
                                     sampler=optuna.samplers.TPESampler(seed=spec.sampler_seed), pruner=_pruner(spec),
                                     load_if_exists=True)
     except (optuna.exceptions.StorageInternalError, sqlalchemy.exc.SQLAlchemyError) as err:
-        cause = err.__cause__ or err.__context__ or err
-        raise SweepSpecError(f"{url}: the study's storage cannot be used ({' '.join(str(cause).split())[:200]}); "
-                             "check that the file is a study database and writable, or that the server is "
-                             "reachable") from err
+        raise _storage_refusal(url, err, read_only=False) from err
     if "sweep_file" not in study.user_attrs:
         study.set_user_attr("sweep_file", str(spec.path))
         study.set_user_attr("kind", spec.kind)

@@ -17,7 +17,7 @@ from tqdm import tqdm
 from ..data.bands import RAW_P99_COUNTS
 from ..data.demosaic import mosaic_from_cube
 from ..data.rgb import bayer_mosaic
-from ..data.writers import SceneWriter, write_calibration_folder, write_split
+from ..data.writers import SceneWriter, save_array, write_calibration_folder, write_split
 from ..spectra import xyz_to_srgb
 from .render import DARK_LEVEL, Lighting, field_stop, intrinsics, render, sensor_counts
 from .rgb_camera import Rig, calibrations, make_rig
@@ -168,7 +168,7 @@ def write_scene(root: Path, spec: SceneSpec, index: int, organ: _Organ, preset: 
                          depth=frame.depth.numpy(), rgb=rgb_bayer(rgb_view.xyz, display, rgb_rng, noise),
                          rgb_pose=rgb_pose if with_poses else None)
         (writer.path / "labels").mkdir(exist_ok=True)
-        np.save(writer.path / "labels" / f"{i:08d}.npy", frame.labels.numpy())
+        save_array(writer.path / "labels" / f"{i:08d}.npy", frame.labels.numpy())
         if on_frame is not None:
             on_frame()
     # References at the frames' exposure: a 95% white tile 10 cm in front of the scope, and a capped lens.
