@@ -353,7 +353,8 @@ def test_a_conversion_onto_a_full_disk_leaves_no_partial_scene(tmp_path: Path) -
     convert = f"{sys.executable} -m hykey_lit.data.convert --no-progress --wavelengths {wavelengths} --out {disk}/out"
     script = (f"mount -t tmpfs -o size=320k tmpfs {disk} && {convert} {tmp_path}/small > /dev/null && "
               f"{{ {convert} {tmp_path}/large > /dev/null; echo rc=$?; ls -A {disk}/out; "
-              f"python3 -c 'import numpy, sys; print(numpy.load(sys.argv[1]).shape)' {disk}/out/small/HSI/00000000.npy; }}")
+              f"{sys.executable} -c 'import numpy, sys; print(numpy.load(sys.argv[1]).shape)' "
+              f"{disk}/out/small/HSI/00000000.npy; }}")
     done = subprocess.run(["unshare", "-rm", "sh", "-c", script], capture_output=True, text=True, timeout=300)
     if done.returncode and "mount" in done.stderr:
         pytest.skip(f"no user-namespace tmpfs here: {done.stderr.strip()[:200]}")
