@@ -39,6 +39,6 @@ report:
   layout: terms
   compare_to: HyKey
   metrics:
-    - {label: Rep AUC, key: test/planar/rep_auc}
-    - {label: MS AUC, key: test/planar/ms_auc}
+    - {label: Rep AUC, key: test/planar/rep_auc, scale: 100}
+    - {label: MS AUC, key: test/planar/ms_auc, scale: 100}
     - {label: mAA@10, key: test/pose/maa@10, scale: 100}

@@ -35,7 +35,7 @@ report:
   layout: params              # no loss-term columns: every cell trains all five terms
   compare_to: hsi
   metrics:
-    - {label: Rep AUC, key: test/planar/rep_auc}
-    - {label: MS AUC, key: test/planar/ms_auc}
-    - {label: MMA AUC, key: test/planar/mma_auc}
+    - {label: Rep AUC, key: test/planar/rep_auc, scale: 100}
+    - {label: MS AUC, key: test/planar/ms_auc, scale: 100}
+    - {label: MMA AUC, key: test/planar/mma_auc, scale: 100}
     - {label: mAA@10, key: test/pose/maa@10, scale: 100}

@@ -24,9 +24,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _measure import measure_rounds, print_table
 from hykey_lit.data import sample_homography
 from hykey_lit.data.randomness import rng_for
-from hykey_lit.geometry import in_image, invert_homography, mutual_nearest_matches, warp_points
+from hykey_lit.estimators import ransac_homography
+from hykey_lit.geometry import in_image, invert_homography, match_mnn, warp_points
 from hykey_lit.metrics import THRESHOLDS, pair_pose_error, planar_pair_metrics, submit_planar_pair
-from hykey_lit.metrics.planar import _ransac_homography, _repeated_dense, repeated_distances
+from hykey_lit.metrics.planar import _repeated_dense, repeated_distances
 from hykey_lit.metrics.threads import cpu_pool
 from reference_metrics import _descriptor_matches, planar_pair_metrics_float64
 
@@ -65,7 +66,7 @@ def pose_pair(seed: int, h: int, w: int, n: int, device: torch.device) -> tuple:
 
 def pose_error(kp0: torch.Tensor, d0: torch.Tensor, kp2: torch.Tensor, d2: torch.Tensor, k: np.ndarray,
                r: np.ndarray, t: np.ndarray) -> float:
-    m = mutual_nearest_matches(d0, d2).cpu().numpy()
+    m = match_mnn(d0, d2).cpu().numpy()
     a, b = kp0.cpu().double().numpy()[m[:, 0]], kp2.cpu().double().numpy()[m[:, 1]]
     return pair_pose_error(a, b, k, k, r, t)
 
@@ -103,7 +104,7 @@ def main() -> None:
         covisible.append((kp0[c0], w01[c0], kp1[c1], w10[c1], max(THRESHOLDS)))
     ransac_inputs = []
     for kp0, d0, kp1, d1, hom in planar:  # the in-image matches, as planar_pair_metrics hands them to OpenCV
-        m = mutual_nearest_matches(d0, d1).cpu()
+        m = match_mnn(d0, d1).cpu()
         m0, m1 = kp0.cpu()[m[:, 0]], kp1.cpu()[m[:, 1]]
         inb = in_image(warp_points(m0[None].double(), hom[None])[0], h, w)
         ransac_inputs.append((m0[inb].numpy(), m1[inb].numpy()))
@@ -113,10 +114,10 @@ def main() -> None:
         "planar now": each(lambda *p: planar_pair_metrics(*p, size), planar),
         "planar piped": lambda: [pending.result() for pending in [submit_planar_pair(*p, size) for p in planar]],
         "match before": each(lambda kp0, d0, kp1, d1, hom: _descriptor_matches(d0.cpu(), d1.cpu()), planar),
-        "match now": each(lambda kp0, d0, kp1, d1, hom: mutual_nearest_matches(d0, d1), planar),
+        "match now": each(lambda kp0, d0, kp1, d1, hom: match_mnn(d0, d1), planar),
         "rep dense": each(_repeated_dense, covisible),
         "rep now": each(repeated_distances, covisible),
-        "ransac": lambda: [list(cpu_pool().map(lambda t: _ransac_homography(*r, t), whole_px)) for r in ransac_inputs],
+        "ransac": lambda: [list(cpu_pool().map(lambda t: ransac_homography(*r, t), whole_px)) for r in ransac_inputs],
         "pose": each(pose_error, poses),
         "pose threads": lambda: list(cpu_pool().map(lambda p: pose_error(*p), poses)),
     }

@@ -46,8 +46,8 @@ def test_sift_benchmark_writes_tables_and_reuses_its_cache(tiny_data: dict, tmp_
 
 
 def test_compare_table_marks_best_and_second() -> None:
-    rows = {"a": {"planar/rep_auc": 50.0, "pose/maa@10": 0.3}, "b": {"planar/rep_auc": 70.0, "pose/maa@10": 0.1},
-            "c": {"planar/rep_auc": 60.0, "pose/maa@10": 0.2}}
+    rows = {"a": {"planar/rep_auc": 0.5, "pose/maa@10": 0.3}, "b": {"planar/rep_auc": 0.7, "pose/maa@10": 0.1},
+            "c": {"planar/rep_auc": 0.6, "pose/maa@10": 0.2}}
     text = format_table(rows)
     assert "**70.00**" in text and "<u>60.00</u>" in text and "**30.00**" in text and "<u>20.00</u>" in text
     assert text.splitlines()[0].startswith("| detector | Rep AUC | MS AUC | MMA AUC | MHA AUC | mAA@5")
@@ -134,7 +134,7 @@ def test_compare_on_data_without_real_pairs_invents_no_pose_numbers(tiny_data: d
 
 
 def test_table_shows_missing_and_nan_as_dashes_and_never_bold() -> None:
-    rows = {"a": {"planar/rep_auc": 50.0, "pose/maa@10": float("nan")}, "b": {"planar/rep_auc": 70.0}}
+    rows = {"a": {"planar/rep_auc": 0.5, "pose/maa@10": float("nan")}, "b": {"planar/rep_auc": 0.7}}
     text = format_table(rows)
     assert "**70.00**" in text and "**–**" not in text and "0.00" not in text.replace("50.00", "").replace("70.00", "")
 

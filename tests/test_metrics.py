@@ -7,13 +7,14 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from hykey_lit.geometry import first_best, mutual_nearest_pairs, mutual_nearest_within, warp_points
+from hykey_lit.geometry import mnn_of_distances, mnn_of_sparse_distances, warp_points
+from hykey_lit.geometry.matching import _first_best, _mutual_nearest_pairs
 from hykey_lit.metrics import (
     THRESHOLDS,
     PlanarMetrics,
     PoseMetrics,
     error_auc,
-    mutual_nearest_matches,
+    match_mnn,
     pair_pose_error,
     planar_pair_metrics,
     pose_auc_1deg,
@@ -51,10 +52,10 @@ def test_wrong_descriptor_matches_lower_mma() -> None:
     assert out["mma"][1] < 0.2 and out["rep"][1] == 1.0
 
 
-def test_mutual_nearest_matches() -> None:
+def test_match_mnn() -> None:
     d0 = F.normalize(torch.tensor([[1.0, 0], [0, 1], [1, 1]]), dim=1)
     d1 = F.normalize(torch.tensor([[0.0, 1], [1, 0.1]]), dim=1)
-    assert sorted(mutual_nearest_matches(d0, d1).tolist()) == [[0, 1], [1, 0]]
+    assert sorted(match_mnn(d0, d1).tolist()) == [[0, 1], [1, 0]]
 
 
 def _numpy_mutual_nearest(matrix: np.ndarray, largest: bool) -> np.ndarray:
@@ -72,14 +73,14 @@ def test_mutual_nearest_pairs_follow_the_first_best_rule(n: int, m: int, largest
     matrix = rng.integers(0, 6, (n, m)).astype(np.float32)
     matrix[rng.random((n, m)) < 0.01] = np.inf if not largest else -np.inf  # masked entries, as the losses have
     tensor = torch.from_numpy(matrix)
-    index, value = mutual_nearest_pairs(tensor, largest=largest)
+    index, value = _mutual_nearest_pairs(tensor, largest=largest)
     expected = _numpy_mutual_nearest(matrix, largest)
     assert (index.numpy() == expected).all()
     assert np.array_equal(value.numpy(), (matrix.max if largest else matrix.min)(axis=1))
     assert (expected >= 0).sum() > 0
     # batched: each matrix of a batch on its own
     batch = torch.stack([tensor, tensor.flip(0), tensor.flip(1)])
-    index, _ = mutual_nearest_pairs(batch, largest=largest)
+    index, _ = _mutual_nearest_pairs(batch, largest=largest)
     for got, single in zip(index, batch):
         assert (got.numpy() == _numpy_mutual_nearest(single.numpy(), largest)).all()
 
@@ -90,7 +91,7 @@ def test_first_best_is_argmin_and_argmax_with_ties(shape: tuple[int, ...]) -> No
     values = torch.from_numpy(rng.integers(0, 3, shape).astype(np.float32))
     for dim in range(-len(shape), len(shape)):
         for largest in (False, True):
-            index, best = first_best(values, dim=dim, largest=largest)
+            index, best = _first_best(values, dim=dim, largest=largest)
             expected = values.argmax(dim) if largest else values.argmin(dim)
             assert torch.equal(index, expected), (dim, largest)
             assert torch.equal(best, values.gather(dim % values.dim(), expected.unsqueeze(dim)).squeeze(dim))
@@ -108,8 +109,8 @@ def test_mutual_nearest_within_equals_the_dense_rule_on_listed_entries() -> None
         rows, cols = torch.nonzero(torch.isfinite(dense), as_tuple=True)
         order = torch.randperm(len(rows), generator=torch.Generator().manual_seed(case))  # any order
         rows, cols = rows[order], cols[order]
-        index, value = mutual_nearest_within(rows, cols, dense[rows, cols], int(n), int(m))
-        expected_index, expected_value = mutual_nearest_pairs(dense)
+        index, value = mnn_of_sparse_distances(rows, cols, dense[rows, cols], int(n), int(m))
+        expected_index, expected_value = mnn_of_distances(dense)
         listed = torch.isfinite(expected_value)
         assert torch.equal(value, expected_value)
         assert torch.equal(index[listed], expected_index[listed]), case
@@ -144,30 +145,30 @@ def test_repeated_distances_from_the_kd_tree_equal_the_dense_matrix(seed: int) -
 
 
 def test_auc_definitions() -> None:
-    assert threshold_auc([1, 1, 1, 1, 1], [1, 3, 5, 10, 20]) == pytest.approx(100)
-    assert threshold_auc([0, 1], [1, 3]) == pytest.approx(50)
-    assert pose_auc_1deg([0.0] * 4, 10) == pytest.approx(100)
+    assert threshold_auc([1, 1, 1, 1, 1], [1, 3, 5, 10, 20]) == pytest.approx(1.0)
+    assert threshold_auc([0, 1], [1, 3]) == pytest.approx(0.5)
+    assert pose_auc_1deg([0.0] * 4, 10) == pytest.approx(1.0)
     assert pose_auc_1deg([180.0], 10) == 0 and error_auc([180.0], 10) == 0
 
 
 def test_pose_aucs_on_hand_computed_cases() -> None:
     # errors all at 2 deg (n = 4), AUC@5. Literature: curve (0, 0) -> (2, 1/4), vertical to (2, 1), flat to 5:
     # (0.25 + 3) / 5. Reference: success 0, 0, 1, 1, 1, 1 at 0..5 deg: (0.5 + 3) / 5.
-    assert error_auc([2.0] * 4, 5) == pytest.approx(65.0)
-    assert pose_auc_1deg([2.0] * 4, 5) == pytest.approx(70.0)
+    assert error_auc([2.0] * 4, 5) == pytest.approx(0.65)
+    assert pose_auc_1deg([2.0] * 4, 5) == pytest.approx(0.70)
     # uniform errors 1, 2, ..., 30 deg, AUC@10: the line k/30 up to 9 deg then flat (an error equal to tau is not
     # below it): (9 * 9/30 / 2 + 9/30) / 10; the reference samples the same line at 0..10: 10 * 10/30 / 2 / 10
     uniform = np.arange(1.0, 31.0)
-    assert error_auc(uniform, 10) == pytest.approx(16.5)
-    assert pose_auc_1deg(uniform, 10) == pytest.approx(100 / 6)
+    assert error_auc(uniform, 10) == pytest.approx(0.165)
+    assert pose_auc_1deg(uniform, 10) == pytest.approx(1 / 6)
     # ties at 1 and 3 deg, AUC@5: (0, 0) -> (1, .25) | (1, .5) -> (3, .75) | (3, 1) -> (5, 1): .125 + 1.25 + 2
-    assert error_auc([3.0, 1.0, 3.0, 1.0], 5) == pytest.approx(67.5)
-    assert pose_auc_1deg([3.0, 1.0, 3.0, 1.0], 5) == pytest.approx(70.0)
+    assert error_auc([3.0, 1.0, 3.0, 1.0], 5) == pytest.approx(0.675)
+    assert pose_auc_1deg([3.0, 1.0, 3.0, 1.0], 5) == pytest.approx(0.70)
     # an accurate method: the reference's AUC@5 is capped at 90%, the literature's is not
-    assert pose_auc_1deg([0.1] * 10, 5) == pytest.approx(90.0)
-    assert error_auc([0.1] * 10, 5) == pytest.approx(100 * (0.1 / 10 / 2 + 4.9) / 5)
+    assert pose_auc_1deg([0.1] * 10, 5) == pytest.approx(0.90)
+    assert error_auc([0.1] * 10, 5) == pytest.approx((0.1 / 10 / 2 + 4.9) / 5)
     # failures (inf, 180) never count; no errors at all is no number
-    assert error_auc([np.inf, 2.0], 5) == pytest.approx(100 * (0.5 + 1.5) / 5)
+    assert error_auc([np.inf, 2.0], 5) == pytest.approx((0.5 + 1.5) / 5)
     assert np.isnan(error_auc([], 5)) and np.isnan(pose_auc_1deg([], 5))
 
 
@@ -175,7 +176,7 @@ def test_pose_metrics_report_both_aucs_and_no_numbers_without_pairs() -> None:
     metric = PoseMetrics()
     metric.update([2.0] * 4)
     out = metric.compute()
-    assert float(out["auc_exact@5"]) == pytest.approx(65.0) and float(out["auc_1deg@5"]) == pytest.approx(70.0)
+    assert float(out["auc_exact@5"]) == pytest.approx(0.65) and float(out["auc_1deg@5"]) == pytest.approx(0.70)
     assert "auc@5" not in out
     with pytest.warns(UserWarning, match="before the ``update``"):
         empty = PoseMetrics().compute()
@@ -220,7 +221,7 @@ def test_corner_error_auc() -> None:
     out = metric.compute()
     # one pair at ~0 px and one far off: the literature AUC of [~0, large] is ~50% at every threshold
     for t in (1, 3, 5):
-        assert float(out[f"h_auc@{t}"]) == pytest.approx(50.0, abs=2.0)
+        assert float(out[f"h_auc@{t}"]) == pytest.approx(0.50, abs=0.02)
 
 
 def test_planar_metric_compute_follows_every_update_and_reset() -> None:
@@ -277,7 +278,7 @@ def test_planar_metric_class_averages_pairs() -> None:
     metric.update(kp, desc, kp + torch.tensor([2.0, 0.0]), desc, torch.eye(3), SIZE)
     out = metric.compute()
     assert float(out["mma@1"]) == 0.5 and float(out["mma@3"]) == 1.0 and float(out["pairs"]) == 2
-    assert float(out["mma_auc"]) == pytest.approx(75.0)
+    assert float(out["mma_auc"]) == pytest.approx(0.75)
 
 
 def _ddp_metrics(rank: int, port: int, out: str) -> None:

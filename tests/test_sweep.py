@@ -286,7 +286,7 @@ def _fake_study(spec, metrics: dict[str, tuple[float, float, float]]) -> optuna.
         config = trial_config(spec, "demo", {**cell.overrides, **(cell.then or {})})
         study.add_trial(optuna.trial.create_trial(
             params={"cell": name}, distributions={"cell": CategoricalDistribution(names)}, value=rep / 100,
-            user_attrs={"config": config, "test": {"test/planar/rep_auc": rep, "test/planar/ms_auc": ms,
+            user_attrs={"config": config, "test": {"test/planar/rep_auc": rep / 100, "test/planar/ms_auc": ms / 100,
                                                    "test/pose/maa@10": maa}}))
     return study
 
@@ -514,7 +514,7 @@ def test_report_bolds_only_a_lead_whose_paired_interval_excludes_zero(tmp_path: 
         config = trial_config(spec, "tiny", cell.overrides)
         study.add_trial(optuna.trial.create_trial(
             params={"cell": cell.name}, distributions={"cell": CategoricalDistribution(names)}, value=0.5,
-            user_attrs={"config": config, "run_dir": str(folder), "test": {"test/planar/mma_auc": 100 * mma.mean()}}))
+            user_attrs={"config": config, "run_dir": str(folder), "test": {"test/planar/mma_auc": mma.mean()}}))
     rows = table_rows(spec, study)
     by_name = {r.name: r for r in rows}
     assert [r.name for r in rows] == ["A", "B", "C"]

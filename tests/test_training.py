@@ -16,8 +16,8 @@ from hykey_lit import HyKeyNet
 from hykey_lit.cpu_backend.descriptor_field import HeadDescriptorField
 from hykey_lit.data import HyKeyDataModule
 from hykey_lit.fit import main as fit_main
+from hykey_lit.losses import objective as objective_code
 from hykey_lit.training import HyKeyLitModule
-from hykey_lit.training import module as module_code
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +66,7 @@ def test_losses_are_the_same_with_sparse_and_dense_descriptors(batch: dict, monk
     torch.manual_seed(5)  # the same random points in both runs
     sparse = module.compute_losses(batch, epi_weight=0.25)
     assert len(calls) == 3  # I0, I1 and I2 read their descriptors through the field
-    monkeypatch.setattr(module_code, "_accepts_sparse_descriptors", lambda network: False)
+    monkeypatch.setattr(objective_code, "accepts_sparse_descriptors", lambda network: False)
     torch.manual_seed(5)
     dense = module.compute_losses(batch, epi_weight=0.25)
     assert len(calls) == 3 and set(sparse) == set(dense) == {"pk", "rp", "rel", "desc", "epi"}
@@ -87,7 +87,7 @@ def test_nonfinite_loss_skips_the_step_then_stops(batch: dict, monkeypatch: pyte
     for step in range(2):
         before = [p.detach().clone() for p in module.parameters()]
         zero = module.training_step(batch, step)
-        assert float(zero.detach()) == 0.0 and module._drop_gradients
+        assert float(zero.detach()) == 0.0 and module.nonfinite.dropping
         zero.backward()
         module.on_after_backward()  # what Lightning calls next: no gradient, so the optimizer moves nothing
         assert all(p.grad is None for p in module.parameters())
@@ -163,8 +163,10 @@ def test_checkpoint_rebuilds_the_module(tiny_data: dict, tmp_path: Path) -> None
     assert isinstance(module.network, HyKeyNet) and module.network.dim == 8
     table = (tmp_path / "tiny" / "test_metrics.md").read_text()
     # one unit (percent), aligned columns
-    assert f"{100 * results['test/score']:.2f} % |" in table and f"{results['test/planar/rep_auc']:.2f} % |" in table
-    assert len({len(line) for line in table.splitlines()}) == 1
+    assert f"{100 * results['test/score']:.2f} % |" in table
+    assert f"{100 * results['test/planar/rep_auc']:.2f} % |" in table
+    assert len({len(line) for line in table.splitlines() if line.startswith('|')}) == 1
+    assert table.rstrip().endswith('pose by opencv at 1 px')
     # every test pair is kept, and resampling them gives the table's numbers back
     with open(tmp_path / "tiny" / "test_pairs.csv") as f:
         pairs = list(csv.DictReader(f))
@@ -189,7 +191,7 @@ def test_losses_run_in_float32_under_bf16_autocast(batch: dict) -> None:
     views = [batch["image0"], batch["image1"], batch["image2"]]
     with torch.no_grad():
         outputs = module.network(torch.cat(views))
-    parts = module_code._split(_bf16_rounded(outputs), [v.shape[0] for v in views])
+    parts = objective_code._split(_bf16_rounded(outputs), [v.shape[0] for v in views])
     torch.manual_seed(5)  # the same random points in both
     reference = module.losses_from_outputs(batch, parts, epi_weight=0.25)
     torch.manual_seed(5)

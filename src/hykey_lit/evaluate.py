@@ -22,6 +22,7 @@ from typing import Any
 
 from .config_checks import positive_int
 from .data import SceneError
+from .estimators import DEFAULT_POSE_ESTIMATOR, DEFAULT_POSE_THRESHOLD_PX, POSE_ESTIMATORS, pose_estimator
 from .evaluation import EvalConfig, evaluate, make_detector
 from .evaluation.compare import PerPair, difference, interval, per_pair
 from .evaluation.protocols import PROTOCOLS, resolve_protocol
@@ -38,7 +39,7 @@ def _value(metrics: dict[str, float], key: str) -> float | None:
     value = metrics.get(key)
     if value is None or not math.isfinite(value):
         return None
-    return value * (100 if key.startswith("pose/maa") else 1)
+    return 100 * value  # every column is a rate: a fraction in the files, percent in the table
 
 
 def format_table(rows: dict[str, dict[str, float]], markdown: bool = True,
@@ -106,6 +107,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--max-frames", type=positive_int, default=None, help="at most this many pairs per source")
     parser.add_argument("--band-stats", default=None,
                         help="band stats file for the cubes (default: a checkpoint's own, the camera's for sift/orb)")
+    parser.add_argument("--estimator", choices=sorted(POSE_ESTIMATORS), default=DEFAULT_POSE_ESTIMATOR,
+                        help="the relative pose's robust estimator: opencv (USAC-MAGSAC, the reference's) or "
+                             "poselib (LO-RANSAC with refinement; pip install poselib)")
+    parser.add_argument("--estimator-threshold", type=float, default=DEFAULT_POSE_THRESHOLD_PX, metavar="PX",
+                        help="its inlier threshold in pixels (default 1)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--overwrite", action="store_true", help="recompute cached predictions")
     parser.add_argument("--no-figures", action="store_true")
@@ -118,10 +124,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                         max_frames=args.max_frames, band_stats=args.band_stats, protocol=protocol.name,
                         frames_per_scene=protocol.frames_per_scene, partner_rule=protocol.partner_rule,
                         whole_counts=protocol.whole_counts)
+    estimator = pose_estimator(args.estimator, args.estimator_threshold)
     print(f"protocol {protocol.name}: {protocol.top_k} keypoints, real pairs {protocol.step} frames apart "
           f"({protocol.partner_rule}), {protocol.frames_per_scene or 'all'} frames per scene"
           f"{', whole counts' if protocol.whole_counts else ''}"
-          f"{', bf16 on a GPU' if protocol.bf16_autocast else ''}")
+          f"{', bf16 on a GPU' if protocol.bf16_autocast else ''}; pose by {estimator.name} at "
+          f"{estimator.threshold_px:g} px")
     specs = args.compare or [args.detector]
     table: dict[str, dict[str, float]] = {}
     everything = {}
@@ -134,7 +142,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             detector.bf16 = protocol.bf16_autocast
         name = detector.name if detector.name not in table else f"{detector.name}-{len(table)}"
         try:
-            results = evaluate(detector, config, Path(args.out) / name, args.overwrite, not args.no_figures)
+            results = evaluate(detector, config, Path(args.out) / name, args.overwrite, not args.no_figures,
+                               estimator=estimator)
         except SceneError as err:  # the data: one line naming the file
             raise SystemExit(f"error: {err}") from None
         table[name], everything[name] = results["overall"], results

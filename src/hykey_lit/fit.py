@@ -218,23 +218,23 @@ class HyKeyCLI(LightningCLI):
 
 
 def _table_value(key: str, value: float) -> str:
-    """Every rate in percent (the AUCs already are), counts as counts."""
+    """Every rate (a fraction in the files) in percent, counts as counts."""
     name = key.rsplit("/", 1)[-1]
     if name in ("pairs", "failures"):
         return f"{value:.0f}"
     if name == "matches_per_pair":
         return f"{value:.1f}"
-    return f"{value if 'auc' in name else 100 * value:.2f} %"
+    return f"{100 * value:.2f} %"
 
 
-def _print_table(metrics: dict[str, float], path: Path, show: bool = True) -> None:
+def _print_table(metrics: dict[str, float], path: Path, show: bool = True, caption: str = "") -> None:
     rows = [(k, _table_value(k, v)) for k, v in sorted(metrics.items())]
     width = max(len(k) for k, _ in rows) if rows else 10
     value_width = max([len("value"), *(len(v) for _, v in rows)])
     lines = [f"| {'metric'.ljust(width)} | {'value'.rjust(value_width)} |",
              f"|{'-' * (width + 2)}|{'-' * (value_width + 1)}:|"]
     lines += [f"| {k.ljust(width)} | {v.rjust(value_width)} |" for k, v in rows]
-    table = "\n".join(lines)
+    table = "\n".join(lines) + (f"\n\n{caption}" if caption else "")
     if show:
         print(table)
     path.write_text(table + "\n")
@@ -348,7 +348,9 @@ def run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None = None
                 (run_dir / "test_metrics.json").write_text(json.dumps(results, indent=1))
                 if announce:
                     print(f"\ntest metrics of {best or 'the final weights'}:")
-                _print_table(results, run_dir / "test_metrics.md", show=announce)
+                estimator = cli.model.estimator
+                _print_table(results, run_dir / "test_metrics.md", show=announce,
+                             caption=f"pose by {estimator.name} at {estimator.threshold_px:g} px")
     finally:
         # a run that raised still closes its W&B run, so the next run (a sweep's next trial) starts clean
         for logger in cli.trainer.loggers:

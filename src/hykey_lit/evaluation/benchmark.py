@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from ..data import HyKeyDataModule, SceneError, discover_scenes, open_scene
 from ..data.samplers import evenly_spaced
+from ..estimators import RelativePoseEstimator
 from ..geometry import fundamental_from_pose, sampson_distance, warp_points
 from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics
 from ..metrics.pose import FAILURE_DEG
@@ -180,14 +181,15 @@ def with_detector_band_stats(detector: Any, config: EvalConfig, out: Path) -> Ev
 
 
 def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = False, figures: bool = True,
-             progress: bool = True) -> dict[str, Any]:
-    """Run the benchmark; returns ``{"overall": {...}, "scenes": {scene: {...}}}`` and writes files to ``out``."""
+             progress: bool = True, estimator: RelativePoseEstimator | None = None) -> dict[str, Any]:
+    """Run the benchmark; returns ``{"overall": {...}, "scenes": {scene: {...}}, "estimator": {...}}`` and writes
+    files to ``out``. ``estimator``: the relative pose's (default: OpenCV's USAC-MAGSAC at 1 px)."""
     out.mkdir(parents=True, exist_ok=True)
     config = with_detector_band_stats(detector, config, out)
     records = export_predictions(detector, config, out / "cache", overwrite, progress)
     planar = {"overall": PlanarMetrics(THRESHOLDS)}
     pose = {"overall": PoseMetrics()}
-    scores = PairScores(THRESHOLDS)  # the same scoring core as validation and test
+    scores = PairScores(THRESHOLDS, estimator=estimator)  # the same scoring core as validation and test
     exact: list[dict[str, float]] = []
     scene_cache: dict[str, Any] = {}
     roots = dataset_roots(config.data)
@@ -212,7 +214,8 @@ def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = Fal
     planar_rows, pose_rows = scores.resolve()
     for row, extra in zip(pose_rows, exact):
         row.update(failed=row["error_deg"] >= FAILURE_DEG, **extra)
-    results: dict[str, Any] = {"detector": detector.name, "config": asdict(config), "scenes": {}}
+    results: dict[str, Any] = {"detector": detector.name, "config": asdict(config),
+                               "estimator": scores.estimator.describe(), "scenes": {}}
     for key in planar:
         values = {f"planar/{k}": float(v) for k, v in planar[key].compute().items()}
         if key in pose and pose[key].update_count:  # no real pairs: no pose numbers, not 0%

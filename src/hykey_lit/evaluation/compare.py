@@ -22,12 +22,13 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 
 def per_pair(out_dir: Path, key: str) -> PerPair:
-    """{pair id: value} of one table column (``planar/<m>_auc`` in %, ``pose/maa@t`` as 0 / 100)."""
+    """{pair id: value} of one table column in percent, as the table shows it (``planar/<m>_auc`` 0-100,
+    ``pose/maa@t`` 0 or 100)."""
     kind = pair_kind(key)
     if kind is None:
         return {}
     rows = _rows(out_dir / ("planar.csv" if kind == "planar" else "pose.csv"))
-    scale = 100.0 if kind == "pose" else 1.0
+    scale = 100.0  # the files hold fractions
     ids = ("scene", "frame0") if kind == "planar" else ("scene", "frame0", "frame2")
     return {tuple(r[c] for c in ids): scale * value for r in rows if (value := pair_value(key, r)) is not None}
 

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import torch
 
-from ..geometry import hamming_distance, mutual_nearest_indices, mutual_nearest_matches
+from ..geometry import hamming_distance, match_mnn, mnn_of_distances
 from ..viz import pseudo_rgb
 
 
@@ -49,7 +49,7 @@ class LearnedDetector:
         return [{"keypoints": f["keypoints"].astype(np.float64), "descriptors": f["descriptors"]} for f in found]
 
     def match(self, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
-        return mutual_nearest_matches(torch.from_numpy(d0), torch.from_numpy(d1)).numpy()
+        return match_mnn(torch.from_numpy(d0), torch.from_numpy(d1)).numpy()
 
 
 class ClassicalDetector:
@@ -92,9 +92,9 @@ class ClassicalDetector:
         if len(d0) == 0 or len(d1) == 0:
             return np.zeros((0, 2), np.int64)
         if self.kind == "sift":
-            return mutual_nearest_matches(torch.from_numpy(d0.astype(np.float32)),
+            return match_mnn(torch.from_numpy(d0.astype(np.float32)),
                                           torch.from_numpy(d1.astype(np.float32))).numpy()
-        index = mutual_nearest_indices(hamming_distance(d0, d1)[None])[0].numpy()
+        index = mnn_of_distances(hamming_distance(d0, d1)[None])[0][0].numpy()
         rows = np.flatnonzero(index >= 0)
         return np.stack([rows, index[rows]], axis=1).astype(np.int64)
 

@@ -1,8 +1,14 @@
-"""Mutual nearest neighbours: one batched implementation for ground-truth correspondences (pixel distances),
-descriptor matching (cosine similarity) and binary descriptors (Hamming distance).
+"""Mutual nearest neighbours, one public function per input, named as kornia names its rules:
 
-kornia's ``match_mnn`` works on one pair at a time with L2 distances; the losses need batches with masked
-(infinite) entries and a threshold, so the rule is written out here once."""
+- ``match_mnn(desc0, desc1)``: unit descriptors, by cosine similarity -> (K, 2) index pairs (evaluation, training
+  figures, the learned detectors);
+- ``mnn_of_distances(distance, threshold)``: a dense (..., N, M) distance matrix (pixels, Hamming) -> each row's
+  mutual column or -1, and its distance (ground-truth correspondences, repeatability, ORB);
+- ``mnn_of_sparse_distances(rows, cols, distance, n, m)``: the same rule on a sparse matrix's listed entries
+  (the repeatability's KD-tree on a CPU).
+
+Ties go to the lowest index everywhere. kornia's ``match_mnn`` works on one pair at a time with L2 distances; the
+losses need batches with masked (infinite) entries and a threshold, so the rule is written out here once."""
 
 from __future__ import annotations
 
@@ -13,7 +19,7 @@ import torch
 from torch import Tensor
 
 
-def first_best(values: Tensor, dim: int = -1, largest: bool = False) -> tuple[Tensor, Tensor]:
+def _first_best(values: Tensor, dim: int = -1, largest: bool = False) -> tuple[Tensor, Tensor]:
     """``argmin`` / ``argmax`` of ``values`` along ``dim`` with ties to the lowest index, and the extreme value.
 
     The same answer as ``torch.argmin`` / ``argmax`` (NaN aside: an unspecified index), found from segment
@@ -52,39 +58,30 @@ def first_best(values: Tensor, dim: int = -1, largest: bool = False) -> tuple[Te
 _SEGMENT, _STRIDED_SEGMENT = 64, 16
 
 
-def mutual_nearest_pairs(matrix: Tensor, largest: bool = False) -> tuple[Tensor, Tensor]:
+def _mutual_nearest_pairs(matrix: Tensor, largest: bool = False) -> tuple[Tensor, Tensor]:
     """Mutual nearest neighbours of a (..., N, M) matrix: (..., N) long, the mutual nearest column of each row
     or -1, and (..., N) the row's best value. Ties go to the lowest index: row i's first best column j is a
     match when i is column j's first best row."""
-    cols, value = first_best(matrix, dim=-1, largest=largest)
+    cols, value = _first_best(matrix, dim=-1, largest=largest)
     if matrix.shape[-2] == 0 or matrix.shape[-1] == 0:
         return torch.full(matrix.shape[:-1], -1, dtype=torch.long, device=matrix.device), value
-    rows, _ = first_best(matrix, dim=-2, largest=largest)
+    rows, _ = _first_best(matrix, dim=-2, largest=largest)
     own = torch.arange(matrix.shape[-2], device=matrix.device)
     mutual = rows.gather(-1, cols) == own
     return torch.where(mutual, cols, -1), value
 
 
-def mutual_nearest_indices(distance: Tensor, threshold: float = float("inf")) -> Tensor:
-    """(B, N, M) distances -> (B, N) long: the column j that is row i's mutual nearest neighbour with
-    distance < ``threshold``, or -1. Ties go to the lowest index."""
-    index, value = mutual_nearest_pairs(distance)
-    return torch.where(value < threshold, index, -1)
+def mnn_of_distances(distance: Tensor, threshold: float = float("inf")) -> tuple[Tensor, Tensor]:
+    """(..., N, M) distances -> (..., N) long, the column j that is row i's mutual nearest neighbour with distance
+    < ``threshold`` or -1, and (..., N) the row's nearest distance. Ties go to the lowest index."""
+    index, value = _mutual_nearest_pairs(distance)
+    return torch.where(value < threshold, index, -1), value
 
 
-def mutual_nearest(distance: Tensor, threshold: float = float("inf")) -> Tensor:
-    """(B, N, M) distances -> (B, N, M) bool mutual nearest neighbours below ``threshold``."""
-    index = mutual_nearest_indices(distance, threshold)
-    out = torch.zeros_like(distance, dtype=torch.bool)
-    if out.numel():
-        out.scatter_(2, index.clamp_min(0).unsqueeze(2), (index >= 0).unsqueeze(2))
-    return out
-
-
-def mutual_nearest_within(rows: Tensor, cols: Tensor, distance: Tensor, n: int, m: int) -> tuple[Tensor, Tensor]:
+def mnn_of_sparse_distances(rows: Tensor, cols: Tensor, distance: Tensor, n: int, m: int) -> tuple[Tensor, Tensor]:
     """Mutual nearest neighbours of a sparse (N, M) distance matrix, given as the entries (rows, cols, distance)
     (distance >= 0; every other entry is farther than all of these). The same answer as
-    ``mutual_nearest_pairs`` on the dense matrix for each pair whose distance is at most the largest radius
+    ``mnn_of_distances`` on the dense matrix for each pair whose distance is at most the largest radius
     within which the entries are complete: (N,) long, the mutual column or -1, and (N,) the row's best
     distance (inf for a row without entries).
 
@@ -104,14 +101,14 @@ def mutual_nearest_within(rows: Tensor, cols: Tensor, distance: Tensor, n: int, 
     return torch.where(mutual, col, -1), value
 
 
-def mutual_nearest_matches(desc0: Tensor, desc1: Tensor) -> Tensor:
+def match_mnn(desc0: Tensor, desc1: Tensor) -> Tensor:
     """(N, D), (M, D) unit descriptors -> (K, 2) index pairs (i, j) that are each other's best cosine match.
 
     Runs on the descriptors' device in float32 (no thresholds, as in the paper's evaluation)."""
     a, b = desc0.float(), desc1.float()
     with torch.no_grad():
         similarity = torch.mm(a, b.T, out=_similarity_buffer(a.shape[0], b.shape[0], a.device))
-        index, _ = mutual_nearest_pairs(similarity, largest=True)
+        index, _ = _mutual_nearest_pairs(similarity, largest=True)
     rows = torch.nonzero(index >= 0)[:, 0]
     return torch.stack([rows, index[rows]], dim=1)
 

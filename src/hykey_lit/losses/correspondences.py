@@ -7,9 +7,19 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from ..geometry import in_image, invert_homography, mutual_nearest, warp_points
+from ..geometry import in_image, invert_homography, mnn_of_distances, warp_points
 
 __all__ = ["PlanarCorrespondences", "in_image", "mutual_nearest", "planar_correspondences"]
+
+
+def mutual_nearest(distance: Tensor, threshold: float = float("inf")) -> Tensor:
+    """(B, N, M) distances -> (B, N, M) bool: the mutual nearest pairs below ``threshold`` (``mnn_of_distances``
+    as the mask the losses weigh with)."""
+    index, _ = mnn_of_distances(distance, threshold)
+    out = torch.zeros_like(distance, dtype=torch.bool)
+    if out.numel():
+        out.scatter_(2, index.clamp_min(0).unsqueeze(2), (index >= 0).unsqueeze(2))
+    return out
 
 
 @dataclass

@@ -98,7 +98,7 @@ def paired_difference(a: np.ndarray, b: np.ndarray, statistic: Statistic = _mean
 
 def pair_value(key: str, row: dict[str, str]) -> float | None:
     """One pair's value of a metric whose mean over pairs is the metric, from a per-pair row (``test_pairs.csv``
-    of fit, ``planar.csv`` / ``pose.csv`` of evaluate): ``planar/<m>@<t>`` as a fraction, ``planar/<m>_auc`` in %
+    of fit, ``planar.csv`` / ``pose.csv`` of evaluate): ``planar/<m>@<t>`` and ``planar/<m>_auc`` as fractions
     (the trapezoid is linear: the mean of per-pair AUCs is the AUC of the means), ``pose/maa@<t>`` as 0 / 1.
     None for a metric that is no mean over pairs (the literature pose AUC, the corner-error AUC)."""
     key = key.removeprefix("test/")

@@ -11,19 +11,19 @@ from __future__ import annotations
 from collections.abc import Sequence
 from concurrent.futures import Future
 
-import cv2
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
 from torch import Tensor
 from torchmetrics import Metric
 
+from ..estimators import ransac_homography
 from ..geometry import (
     in_image,
     invert_homography,
-    mutual_nearest_matches,
-    mutual_nearest_pairs,
-    mutual_nearest_within,
+    match_mnn,
+    mnn_of_distances,
+    mnn_of_sparse_distances,
     warp_points,
 )
 from .auc import error_auc, threshold_auc
@@ -59,7 +59,7 @@ def repeated_distances(a: Tensor, a_warped: Tensor, b: Tensor, b_warped: Tensor,
 
 def _repeated_dense(a: Tensor, a_warped: Tensor, b: Tensor, b_warped: Tensor, radius: float) -> tuple[Tensor, Tensor]:
     matrix = _pixel_distance(a, b_warped).add_(_pixel_distance(a_warped, b)).mul_(0.5)
-    return mutual_nearest_pairs(matrix)
+    return mnn_of_distances(matrix)
 
 
 def _repeated_sparse(a: Tensor, a_warped: Tensor, b: Tensor, b_warped: Tensor, radius: float) -> tuple[Tensor, Tensor]:
@@ -71,7 +71,7 @@ def _repeated_sparse(a: Tensor, a_warped: Tensor, b: Tensor, b_warped: Tensor, r
     diff = p.index_select(0, rows) - q.index_select(0, cols)
     # the reduction of cdist's exact mode, bit for bit: cdist(x, y)[i, j] == (x[i] - y[j]).norm()
     d = diff[:, :2].norm(dim=1).add_(diff[:, 2:].norm(dim=1)).mul_(0.5)
-    return mutual_nearest_within(rows, cols, d, len(a), len(b))
+    return mnn_of_sparse_distances(rows, cols, d, len(a), len(b))
 
 
 def image_corners(height: int, width: int) -> np.ndarray:
@@ -154,7 +154,7 @@ def submit_planar_pair(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, h
         repeated = cpu_pool().submit(repeated_distances, *args) if device.type == "cpu" else _done(
             repeated_distances(*args))
     if matches is None:
-        matches = mutual_nearest_matches(desc0.to(device), desc1.to(device))
+        matches = match_mnn(desc0.to(device), desc1.to(device))
     matches = torch.as_tensor(matches, dtype=torch.long, device=device).reshape(-1, 2)
     out["matches"] = np.array([len(matches)])
     estimates: dict[int, Future[np.ndarray | None]] = {}
@@ -169,7 +169,7 @@ def submit_planar_pair(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, h
         src, dst = kp0[matches[:, 0]][inb].cpu().numpy(), m1[inb].cpu().numpy()
         if len(src) >= 4:  # on the CPU threads; the caller goes on meanwhile
             whole_px = sorted({int(t) for t in thresholds} | {CORNER_RANSAC_PX})
-            estimates = {t: cpu_pool().submit(_ransac_homography, src, dst, t) for t in whole_px}
+            estimates = {t: cpu_pool().submit(ransac_homography, src, dst, t) for t in whole_px}
     corners = image_corners(h, w)
     return PendingPlanarPair(out, thresholds, repeated, n_cov, estimates, corners, _apply(h01.cpu().numpy(), corners))
 
@@ -178,16 +178,6 @@ def _done(value: Tensor) -> Future[Tensor]:
     future: Future[Tensor] = Future()
     future.set_result(value)
     return future
-
-
-def _ransac_homography(src: np.ndarray, dst: np.ndarray, threshold_px: int) -> np.ndarray | None:
-    """OpenCV's RANSAC homography at a whole-pixel threshold (the reference's settings), None on failure.
-
-    The estimates are independent and OpenCV releases the GIL, so a pair's run side by side on the CPU threads
-    of ``metrics.threads``; one after the other, the five of MHA took ~20% (0.5 px localisation noise) to ~50%
-    (1 px) of a pair's metric time on 2 cores."""
-    est, _ = cv2.findHomography(src, dst, cv2.RANSAC, float(threshold_px), maxIters=1500, confidence=0.995)
-    return est if est is not None and np.isfinite(est).all() else None
 
 
 def _apply(h: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -1,50 +1,30 @@
-"""Relative pose from matches and its error (docs/protocol.md, Metrics; docs/decisions.md): essential matrix by OpenCV's
-USAC_MAGSAC on normalised coordinates, recoverPose, error max(R_err, folded t_err); a failure is 180 deg."""
+"""Relative pose error of a pair (docs/protocol.md, Metrics; docs/decisions.md): the pose by a named estimator
+(``hykey_lit.estimators``; OpenCV's USAC-MAGSAC by default), error max(R_err, folded t_err); a failure is 180 deg."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
-import cv2
 import numpy as np
 import torch
 from torch import Tensor
 from torchmetrics import Metric
 
+from ..estimators import OpenCVEssential, RelativePoseEstimator
 from .auc import error_auc, pose_auc_1deg
 from .states import concatenated
 
 POSE_THRESHOLDS = (5.0, 10.0, 20.0)
 FAILURE_DEG = 180.0
+_DEFAULT = OpenCVEssential()
 
 
 def estimate_relative_pose(m0: np.ndarray, m2: np.ndarray, k0: np.ndarray, k2: np.ndarray,
                            threshold_px: float = 1.0, confidence: float = 0.99999
                            ) -> tuple[np.ndarray, np.ndarray] | None:
-    """(R, unit t) with X2 = R X0 + s t from (N, 2) pixel matches, or None when estimation fails."""
-    if len(m0) < 5:
-        return None
-    # float32 as the reference hands them to OpenCV (its keypoints and K are float32): MAGSAC's scores round
-    # differently on float64 points and end at another model on some pairs
-    m0, m2 = np.asarray(m0, np.float32), np.asarray(m2, np.float32)
-    k0, k2 = np.asarray(k0, np.float32), np.asarray(k2, np.float32)
-    n0 = (m0 - k0[[0, 1], [2, 2]]) / k0[[0, 1], [0, 1]]
-    n2 = (m2 - k2[[0, 1], [2, 2]]) / k2[[0, 1], [0, 1]]
-    # the SuperGlue convention the reference inherited: 1 px over the mean of the focal lengths
-    thresh = float(threshold_px / np.mean([k0[0, 0], k2[1, 1], k0[0, 0], k2[1, 1]]))
-    try:
-        e, mask = cv2.findEssentialMat(n0, n2, np.eye(3), method=cv2.USAC_MAGSAC, prob=confidence,
-                                       threshold=thresh)
-    except cv2.error:
-        return None
-    if e is None or mask is None:
-        return None
-    best, best_inliers = None, -1
-    for candidate in np.split(e, len(e) // 3):
-        inliers, r, t, _ = cv2.recoverPose(candidate, n0, n2, np.eye(3), 1e9, mask=mask.copy())
-        if inliers > best_inliers:
-            best, best_inliers = (r, t[:, 0]), inliers
-    return best
+    """(R, unit t) with X2 = R X0 + s t from (N, 2) pixel matches by the default estimator (OpenCV's
+    USAC-MAGSAC), or None when estimation fails."""
+    return OpenCVEssential(threshold_px=threshold_px, confidence=confidence)(m0, m2, k0, k2)
 
 
 def pose_error(r: np.ndarray, t: np.ndarray, r_gt: np.ndarray, t_gt: np.ndarray) -> float:
@@ -57,11 +37,12 @@ def pose_error(r: np.ndarray, t: np.ndarray, r_gt: np.ndarray, t_gt: np.ndarray)
 
 
 def pair_pose_error(m0: np.ndarray, m2: np.ndarray, k0: np.ndarray, k2: np.ndarray, r_gt: np.ndarray,
-                    t_gt: np.ndarray) -> float:
-    """Pose error of one pair; failures (too few matches, no pose, |t_gt| < 1e-6) give 180 deg."""
+                    t_gt: np.ndarray, estimator: RelativePoseEstimator | None = None) -> float:
+    """Pose error of one pair by ``estimator`` (default: OpenCV's USAC-MAGSAC at 1 px); failures (too few
+    matches, no pose, |t_gt| < 1e-6) give 180 deg."""
     if np.linalg.norm(t_gt) < 1e-6:
         return FAILURE_DEG
-    pose = estimate_relative_pose(m0, m2, k0, k2)
+    pose = (estimator or _DEFAULT)(m0, m2, k0, k2)
     return FAILURE_DEG if pose is None else pose_error(pose[0], pose[1], r_gt, t_gt)
 
 

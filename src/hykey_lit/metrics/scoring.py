@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from ..estimators import RelativePoseEstimator, pose_estimator
 from .planar import PLANAR_KEYS, THRESHOLDS, PendingPlanarPair, PlanarMetrics, submit_planar_pair
 from .pose import PoseMetrics, pair_pose_error
 from .threads import cpu_pool
@@ -24,8 +25,10 @@ from .threads import cpu_pool
 class PairScores:
     """Submit planar and pose pairs, then ``resolve()`` them all (see the module docstring)."""
 
-    def __init__(self, thresholds: Sequence[float] = THRESHOLDS, corner_error: bool = False) -> None:
+    def __init__(self, thresholds: Sequence[float] = THRESHOLDS, corner_error: bool = False,
+                 estimator: RelativePoseEstimator | None = None) -> None:
         self.thresholds = tuple(thresholds)
+        self.estimator = estimator or pose_estimator()  # the pose pairs' (``hykey_lit.estimators``)
         self.corner_error = corner_error  # a column of the planar rows (the test's per-pair table has it)
         self._planar: list[tuple[PendingPlanarPair, Sequence[PlanarMetrics], dict[str, Any]]] = []
         self._pose: list[tuple[Future[float], Sequence[PoseMetrics], dict[str, Any]]] = []
@@ -43,7 +46,7 @@ class PairScores:
              rotation: np.ndarray, translation: np.ndarray, states: Sequence[PoseMetrics], **row: Any) -> None:
         """A real pair (I0, I2) with its ground-truth relative pose and the matches (M, 2) between them."""
         future = cpu_pool().submit(pair_pose_error, kp0[matches[:, 0]], kp2[matches[:, 1]], k0, k2, rotation,
-                                   translation)
+                                   translation, self.estimator)
         self._pose.append((future, states, {**row, "matches": len(matches)}))
 
     def resolve(self) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:

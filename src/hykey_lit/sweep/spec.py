@@ -61,16 +61,17 @@ class ReportMetric:
     scale: float = 1.0
 
 
-# Test metrics a sweep file's ``report.metrics`` can name by label (or give as {label, key, scale}). mAA is the
-# paper's (fraction of pairs); the two pose AUCs are the literature's (SuperGlue, LightGlue, glue-factory) and the
+# Test metrics a sweep file's ``report.metrics`` can name by label (or give as {label, key, scale}). Runs log every
+# rate as a fraction; the report shows them in percent (scale 100). mAA is the paper's (share of pairs); the two
+# pose AUCs are the literature's (SuperGlue, LightGlue, glue-factory) and the
 # reference code's 1-degree trapezoid (docs/metrics.md).
 METRIC_CATALOGUE = {m.label: m for m in (
-    *(ReportMetric(f"{name} AUC", f"test/planar/{key}_auc") for key, name in
+    *(ReportMetric(f"{name} AUC", f"test/planar/{key}_auc", 100.0) for key, name in
       (("rep", "Rep"), ("ms", "MS"), ("mma", "MMA"), ("mha", "MHA"))),
-    *(ReportMetric(f"H AUC@{t}px", f"test/planar/h_auc@{t}") for t in (1, 3, 5)),
+    *(ReportMetric(f"H AUC@{t}px", f"test/planar/h_auc@{t}", 100.0) for t in (1, 3, 5)),
     *(ReportMetric(f"mAA@{t}", f"test/pose/maa@{t}", 100.0) for t in (5, 10, 20)),
-    *(ReportMetric(f"pose AUC@{t} (literature)", f"test/pose/auc_exact@{t}") for t in (5, 10, 20)),
-    *(ReportMetric(f"pose AUC@{t} (reference, 1 deg)", f"test/pose/auc_1deg@{t}") for t in (5, 10, 20)),
+    *(ReportMetric(f"pose AUC@{t} (literature)", f"test/pose/auc_exact@{t}", 100.0) for t in (5, 10, 20)),
+    *(ReportMetric(f"pose AUC@{t} (reference, 1 deg)", f"test/pose/auc_1deg@{t}", 100.0) for t in (5, 10, 20)),
 )}
 DEFAULT_REPORT_METRICS = tuple(METRIC_CATALOGUE[label] for label in ("Rep AUC", "MS AUC", "mAA@10"))
 

@@ -1,6 +1,6 @@
 """What a run keeps beside the weights, as Lightning callbacks that ``fit`` switches on (``default_callbacks``):
-the random states for an exact resume, the band stats the network was trained with, and the test's per-pair
-table. The LightningModule keeps to steps, losses and metrics."""
+the random states for an exact resume, the band stats the network was trained with, the test's per-pair table
+and the training figures. The LightningModule keeps to steps, losses and metrics."""
 
 from __future__ import annotations
 
@@ -81,6 +81,33 @@ class TestPairTable(L.Callback):
                 logger.log_table(key="test/pairs", columns=columns, data=[[r.get(c) for c in columns] for r in rows])
 
 
+class TrainingFigures(L.Callback):
+    """Match figures of a training batch (``figures.training_figures``) to W&B every
+    ``model.image_log_every_n_steps`` steps (0: never), drawn before the step, with the weights it starts from."""
+
+    def on_train_batch_start(self, trainer: L.Trainer, pl_module: L.LightningModule, batch: Any,
+                             batch_idx: int) -> None:
+        every = int(pl_module.hparams.get("image_log_every_n_steps", 0) or 0)
+        if not every or trainer.global_step % every or not trainer.is_global_zero:
+            return
+        from lightning.pytorch.loggers import WandbLogger
+
+        loggers = [lg for lg in trainer.loggers if isinstance(lg, WandbLogger)]
+        if not loggers:
+            return
+        from .figures import training_figures
+
+        network = pl_module.network
+        was_training = network.training
+        with torch.no_grad():
+            network.eval()
+            images = training_figures(network, batch, pl_module.hparams.eval_top_k)
+            network.train(was_training)
+        for logger in loggers:
+            for key, image in images.items():
+                logger.log_image(key=f"train/{key}", images=[image], step=trainer.global_step)
+
+
 def default_callbacks() -> list[L.Callback]:
     """The callbacks every ``fit`` run gets."""
-    return [ExactResume(), BandStatsInCheckpoint(), TestPairTable()]
+    return [ExactResume(), BandStatsInCheckpoint(), TestPairTable(), TrainingFigures()]

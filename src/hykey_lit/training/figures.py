@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..geometry import fundamental_from_pose, mutual_nearest_matches, sampson_distance, warp_points
+from ..geometry import fundamental_from_pose, match_mnn, sampson_distance, warp_points
 from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 
 
@@ -31,7 +31,7 @@ def training_figures(network: nn.Module, batch: dict[str, Any], top_k: int) -> d
     found = network.extract(outputs, top_k)
     figures: dict[str, np.ndarray] = {}
     f0, f1 = found[0], found[1]
-    m = mutual_nearest_matches(f0["descriptors"], f1["descriptors"])
+    m = match_mnn(f0["descriptors"], f1["descriptors"])
     p0, p1 = f0["keypoints"][m[:, 0]].double().cpu(), f1["keypoints"][m[:, 1]].double().cpu()
     err = (warp_points(p0[None], batch["H_01"][:1].double().cpu())[0] - p1).norm(dim=1).numpy()
     figures["matches_planar"] = plot_matches(
@@ -40,7 +40,7 @@ def training_figures(network: nn.Module, batch: dict[str, Any], top_k: int) -> d
     figures["scores"] = np.concatenate([_score_image(outputs["scores"][0]), _score_image(outputs["scores"][1])], 1)
     if has_real:
         g0, g2 = found[2], found[3]
-        m = mutual_nearest_matches(g0["descriptors"], g2["descriptors"])
+        m = match_mnn(g0["descriptors"], g2["descriptors"])
         q0, q2 = g0["keypoints"][m[:, 0]].double().cpu(), g2["keypoints"][m[:, 1]].double().cpu()
         f = fundamental_from_pose(batch["K0"][0].double().cpu(), batch["K2"][0].double().cpu(),
                                   batch["R_02"][0].double().cpu(), batch["t_02"][0].double().cpu())

@@ -1,8 +1,8 @@
-"""HyKeyLitModule: one batched forward over every view, the weighted loss terms, validation metrics."""
+"""HyKeyLitModule: the training step (``losses.HyKeyObjective``), validation and test through the scoring core
+(``metrics.scoring``); what a run keeps beside the weights are callbacks (``training/callbacks.py``)."""
 
 from __future__ import annotations
 
-import inspect
 import time
 from collections.abc import Collection
 from typing import Any
@@ -15,26 +15,16 @@ from torch import Tensor, nn
 from .. import config_checks as checks
 from ..checkpoints import build_network, network_spec
 from ..checkpoints.rebuild import load_matching_weights, module_from_checkpoint
-from ..geometry import mutual_nearest_matches
-from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule, LossContext, training_keypoints
+from ..estimators import DEFAULT_POSE_ESTIMATOR, DEFAULT_POSE_THRESHOLD_PX
+from ..estimators import pose_estimator as make_pose_estimator
+from ..geometry import match_mnn
+from ..losses import LOSS_TERMS, PAPER_WEIGHTS, EpipolarSchedule
+from ..losses.objective import HyKeyObjective
 from ..metrics import PlanarMetrics, PoseMetrics
 from ..metrics.scoring import PairScores
 from ..models import HyKeyNet
 from ..models.spectral_input import SpectralInput, input_channels
-
-
-def _split(outputs: dict[str, Any], sizes: list[int]) -> list[dict[str, Any]]:
-    parts = {k: v.split(sizes) for k, v in outputs.items()}  # tensors and HeadDescriptorField alike
-    return [{k: parts[k][i] for k in parts} for i in range(len(sizes))]
-
-
-def float32_outputs(outputs: dict[str, Any]) -> dict[str, Any]:
-    """Network outputs in float32 (tensors and ``HeadDescriptorField`` alike; masks stay bool)."""
-    return {k: v.float() if (not isinstance(v, Tensor) or v.is_floating_point()) else v for k, v in outputs.items()}
-
-
-def _accepts_sparse_descriptors(network: nn.Module) -> bool:
-    return "sparse_descriptors" in inspect.signature(network.forward).parameters
+from .nonfinite import NonFiniteSkip
 
 
 class HyKeyLitModule(L.LightningModule):
@@ -60,12 +50,10 @@ class HyKeyLitModule(L.LightningModule):
         input: what the network sees of the cube (``models/spectral_input.py``): ``hsi`` (the 16 bands),
             ``rgb`` (pseudo-RGB, 3 channels), ``mean`` (1 channel) or ``bands=0,2,...``; the network is built
             with that many input bands, the validity mask stays the cube's.
+        pose_estimator, pose_threshold_px: the relative pose's robust estimator in validation and test
+            (``hykey_lit.estimators``: ``opencv``, the reference's USAC-MAGSAC, or ``poselib``) and its threshold.
 
-    Precision policy (``trainer.precision: bf16-mixed``): the network runs under autocast; everything after
-    it, keypoint selection and every loss term, runs in float32 with autocast off. bf16 keeps 8 bits of
-    mantissa: a cosine similarity of 0.99 is stored as 0.9883, which the descriptor and epipolar logits
-    (cos - 1) / 0.1 and the reliability weight exp((cos - 1) / 0.1) turn into errors of a few percent, and the
-    pixel distances of the correspondences (hundreds of px) would lose whole pixels.
+    Precision: the losses run in float32 under bf16 autocast (``losses/objective.py``).
     """
 
     def __init__(
@@ -86,6 +74,8 @@ class HyKeyLitModule(L.LightningModule):
         image_log_every_n_steps: int = 0,
         compile: bool = False,
         input: str = "hsi",
+        pose_estimator: str = DEFAULT_POSE_ESTIMATOR,
+        pose_threshold_px: float = DEFAULT_POSE_THRESHOLD_PX,
     ) -> None:
         super().__init__()
         self.network = network if network is not None else HyKeyNet()
@@ -113,14 +103,13 @@ class HyKeyLitModule(L.LightningModule):
                            ("image_log_every_n_steps", image_log_every_n_steps)):
             checks.non_negative(f"model.{key}", value)
         self.schedule = EpipolarSchedule(self.weights["epi"], epi_warmup_epochs, epi_ramp_epochs)
-        self.terms = nn.ModuleDict({name: cls() for name, cls in LOSS_TERMS.items()})
+        self.objective = HyKeyObjective(self.weights, top_k, random_points, gt_threshold)
+        self.estimator = make_pose_estimator(pose_estimator, pose_threshold_px, key="model.pose_estimator")
         self.save_hyperparameters(ignore=["network"])
         self.hparams["network_spec"] = network_spec(self.network)
         self.val_planar, self.val_pose = PlanarMetrics(), PoseMetrics()
         self.test_planar, self.test_pose = PlanarMetrics(), PoseMetrics()
-        self._nonfinite_in_a_row = 0
-        self.nonfinite_steps = 0
-        self._drop_gradients = False
+        self.nonfinite = NonFiniteSkip(max_nonfinite_in_a_row)
         self._last_step_time: float | None = None
         if init_from:
             self.load_network_weights(init_from)
@@ -159,61 +148,30 @@ class HyKeyLitModule(L.LightningModule):
         fraction = progress / batches if batches and batches != float("inf") else 0.0
         return self.schedule(self.current_epoch + min(fraction, 1.0))
 
+    @property
+    def terms(self) -> nn.ModuleDict:
+        return self.objective.terms
+
+    @property
+    def nonfinite_steps(self) -> int:
+        return self.nonfinite.skipped
+
     def compute_losses(self, batch: dict[str, Any], epi_weight: float) -> dict[str, Tensor]:
         """Every active term's value; one forward pass covers I0, I1 and (when the epipolar term is on) I2."""
-        views = [batch["image0"], batch["image1"]]
-        if self._uses_epi(batch, epi_weight):
-            views.append(batch["image2"])
-        # the losses read descriptors at the keypoints only: networks that can skip the dense map do
-        sparse = {"sparse_descriptors": True} if _accepts_sparse_descriptors(self.network) else {}
-        outputs = _split(self.network(torch.cat(views), **sparse), [v.shape[0] for v in views])
-        return self.losses_from_outputs(batch, outputs, epi_weight)
-
-    @staticmethod
-    def _uses_epi(batch: dict[str, Any], epi_weight: float) -> bool:
-        return epi_weight > 0 and batch["index2"].numel() > 0 and "image2" in batch
+        return self.objective.losses(self.network, batch, epi_weight)
 
     def losses_from_outputs(self, batch: dict[str, Any], outputs: list[dict[str, Any]], epi_weight: float,
                             terms: Collection[str] | None = None) -> dict[str, Tensor]:
-        """The active terms (or those of ``terms`` among them) from the network outputs of I0, I1 (and I2), in
-        float32 with autocast off (the precision policy above)."""
-        device_type = batch["image0"].device.type
-        with torch.autocast(device_type, enabled=False):
-            return self._losses_float32(batch, [float32_outputs(o) for o in outputs], epi_weight, terms)
-
-    def _losses_float32(self, batch: dict[str, Any], outputs: list[dict[str, Any]], epi_weight: float,
-                        terms: Collection[str] | None) -> dict[str, Tensor]:
-        use_epi = self._uses_epi(batch, epi_weight)
-        hp = self.hparams
-        n_random = hp.top_k if hp.random_points else 0
-        radius = getattr(self.network, "radius", 2)
-        temperature = getattr(self.network, "temperature", 0.1)
-        kps0 = training_keypoints(outputs[0], hp.top_k, n_random, radius, temperature)
-        kps1 = training_keypoints(outputs[1], hp.top_k, n_random, radius, temperature)
-        ctx = LossContext(kps0, kps1, outputs[0]["scores"], outputs[1]["scores"], batch["H_01"], hp.gt_threshold)
-        if use_epi:
-            ctx.epi_keypoints0 = kps0.index(batch["index2"].to(kps0.points.device)).only_detected()
-            ctx.keypoints2 = training_keypoints(outputs[2], hp.top_k, 0, radius, temperature)
-            ctx.K0, ctx.K2, ctx.R_02, ctx.t_02 = batch["K0"], batch["K2"], batch["R_02"], batch["t_02"]
-        weights = {**self.weights, "epi": epi_weight if use_epi else 0.0}
-        return {name: term(ctx) for name, term in self.terms.items()
-                if weights[name] > 0 and (terms is None or name in terms)}
+        """The active terms (or those of ``terms``) from the network outputs of I0, I1 (and I2), in float32."""
+        return self.objective.from_outputs(self.network, batch, outputs, epi_weight, terms)
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> Tensor:
         epi_weight = self.epi_weight()
         losses = self.compute_losses(batch, epi_weight)
-        weights = {**self.weights, "epi": epi_weight}
-        total = sum(weights[name] * value for name, value in losses.items())
+        total = self.nonfinite.step(self, self.objective.total(losses, epi_weight), losses)
+        if total is None:  # skipped on every rank (``training/nonfinite.py``)
+            return self.nonfinite.zero_loss(self)
         bsz = batch["image0"].shape[0]
-        finite = isinstance(total, Tensor) and bool(torch.isfinite(total))
-        if not self._all_ranks(finite):  # all ranks skip together: a rank that skips alone hangs DDP
-            self._skip_nonfinite(losses, here=not finite)
-            # Lightning refuses a None loss under DDP: every rank backpropagates a zero that reaches every parameter
-            # (so that DDP's gradient all-reduce runs as usual), then drops the gradients before the optimizer step
-            # (``on_after_backward``): Adam skips parameters without a gradient, so nothing moves.
-            self._drop_gradients = True
-            return sum((p * 0).sum() for p in self.parameters() if p.requires_grad)
-        self._nonfinite_in_a_row = 0
         self.log("train/loss", total, prog_bar=True, batch_size=bsz)
         for name, value in losses.items():
             self.log(f"train/loss/{name}", value, batch_size=bsz)
@@ -222,38 +180,10 @@ class HyKeyLitModule(L.LightningModule):
         if self._last_step_time is not None:
             self.log("train/samples_per_sec", bsz / max(now - self._last_step_time, 1e-9), batch_size=bsz)
         self._last_step_time = now
-        every = self.hparams.image_log_every_n_steps
-        if every and self.global_step % every == 0 and self.global_rank == 0:
-            self._log_images(batch)
         return total
 
     def on_after_backward(self) -> None:
-        if self._drop_gradients:
-            for p in self.parameters():
-                p.grad = None
-            self._drop_gradients = False
-
-    def _all_ranks(self, flag: bool) -> bool:
-        """``flag`` and-ed over all ranks (itself with one process)."""
-        if self._trainer is None or self.trainer.world_size <= 1:
-            return flag
-        value = torch.tensor(1.0 if flag else 0.0, device=self.device)
-        return bool(self.trainer.strategy.reduce(value, reduce_op="min") > 0.5)
-
-    def _skip_nonfinite(self, losses: dict[str, Tensor], here: bool = True) -> None:
-        """Count a skipped step; raise after ``max_nonfinite_in_a_row`` in a row (on every rank: all agree)."""
-        self._nonfinite_in_a_row += 1
-        self.nonfinite_steps += 1
-        self.log("train/nonfinite_steps", float(self.nonfinite_steps), rank_zero_only=True)
-        bad = [n for n, v in losses.items() if not torch.isfinite(v)] if here else ["on another rank"]
-        if self._nonfinite_in_a_row >= self.hparams.max_nonfinite_in_a_row:
-            raise RuntimeError(
-                f"the loss was NaN or infinite for {self._nonfinite_in_a_row} steps in a row (terms: {bad}) at "
-                f"global step {self.global_step}. Likely causes: the data (NaN or infinite values in a cube, "
-                "intrinsics or poses; `open_scene` refuses most such files, `python -m hykey_lit.synth --report` "
-                "checks synthetic data), a learning rate too high for the batch (model.lr), or bf16 overflow "
-                "(trainer.precision 32-true)")
-        print(f"warning: non-finite loss (terms {bad}) at step {self.global_step}: step skipped")
+        self.nonfinite.after_backward(self)
 
     # -- validation and test -----------------------------------------------------------------------------
     def _evaluate_batch(self, batch: dict[str, Any], planar: PlanarMetrics, pose: PoseMetrics,
@@ -264,11 +194,11 @@ class HyKeyLitModule(L.LightningModule):
         found = self.network.extract(self.network(torch.cat(views)), self.hparams.eval_top_k)
         b = batch["image0"].shape[0]
         size = (batch["image0"].shape[-2], batch["image0"].shape[-1])
-        scores = PairScores(planar.thresholds, corner_error=True)
+        scores = PairScores(planar.thresholds, corner_error=True, estimator=self.estimator)
         # the pose pairs first: their USAC-MAGSAC runs on CPU threads while the planar pairs are scored
         for j, i in enumerate(batch["index2"].tolist()):
             f0, f2 = found[i], found[2 * b + j]
-            m = mutual_nearest_matches(f0["descriptors"], f2["descriptors"]).cpu().numpy()
+            m = match_mnn(f0["descriptors"], f2["descriptors"]).cpu().numpy()
             scores.pose(f0["keypoints"].cpu().numpy(), f2["keypoints"].cpu().numpy(), m,  # float32, as RANSAC gets them
                         batch["K0"][j].cpu().numpy(), batch["K2"][j].cpu().numpy(),
                         batch["R_02"][j].double().cpu().numpy(), batch["t_02"][j].double().cpu().numpy(), [pose],
@@ -316,21 +246,3 @@ class HyKeyLitModule(L.LightningModule):
 
     def on_test_epoch_end(self) -> None:
         self.test_results = self._log_metrics("test", self.test_planar, self.test_pose)  # rows: TestPairTable
-
-    # -- images ------------------------------------------------------------------------------------------
-    def _log_images(self, batch: dict[str, Any]) -> None:
-        from lightning.pytorch.loggers import WandbLogger
-
-        loggers = [lg for lg in self.loggers if isinstance(lg, WandbLogger)]
-        if not loggers:
-            return
-        from .figures import training_figures
-
-        with torch.no_grad():
-            was_training = self.network.training
-            self.network.eval()
-            images = training_figures(self.network, batch, self.hparams.eval_top_k)
-            self.network.train(was_training)
-        for logger in loggers:
-            for key, image in images.items():
-                logger.log_image(key=f"train/{key}", images=[image], step=self.global_step)
