@@ -1,6 +1,7 @@
 """Inference speed and peak memory of HyKeyNet at 272x512x16, against plain implementations in the same run.
 
     python benchmarks/inference.py [--device cpu|cuda] [--batches 1 6] [--repeats 3] [--compile]
+    python benchmarks/inference.py --runtime onnxruntime [--sizes 160x256 272x512]   # eager / compiled / ORT
 
 Rows: ``net(x)`` (dense maps) and ``net.detect(x)`` (keypoints + descriptors), fp32 and, where the device
 supports it, bf16 autocast; beside each, the plain layer-by-layer network (nn.Conv3d, upsample + concat head)
@@ -38,7 +39,16 @@ def main() -> None:
     parser.add_argument("--top-k", type=int, default=1024)
     parser.add_argument("--compile", action="store_true", help="also time torch.compile of the fast network")
     parser.add_argument("--cpu-bf16", action="store_true", help="time bf16 autocast on the CPU too")
-    args = parser.parse_args()
+    parser.add_argument("--runtime", choices=["torch", "onnxruntime"], default="torch",
+                        help="onnxruntime: eager vs compiled PyTorch vs onnxruntime, frames/s (benchmarks/runtimes.py)")
+    args, rest = parser.parse_known_args()
+    if args.runtime == "onnxruntime":
+        from runtimes import main as runtimes_main
+
+        runtimes_main(rest + ["--repeats", str(args.repeats), "--top-k", str(args.top_k)])
+        return
+    if rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
 
     device = torch.device(args.device)
     torch.manual_seed(0)

@@ -79,7 +79,10 @@ def simple_nms(scores: Tensor, radius: int, iterations: int = 2) -> Tensor:
 
 def pixels_to_grid(points: Tensor, height: int, width: int) -> Tensor:
     """(..., 2) pixel (x, y) -> normalised [-1, 1] with the align-corners convention (docs/protocol.md)."""
-    scale = points.new_tensor([2.0 / max(width - 1, 1), 2.0 / max(height - 1, 1)])
+    # from tensors, not Python floats, so that an exported graph keeps the size dynamic; in float64 then cast, the
+    # same float32 scale as 2.0 / (width - 1) in Python
+    spans = [points.new_full((), torch.sym_max(n - 1, 1), dtype=torch.float64) for n in (width, height)]
+    scale = (2.0 / torch.stack(spans)).to(points.dtype)
     return points * scale - 1.0
 
 
@@ -160,7 +163,11 @@ def detect_keypoints(
     side = 2 * radius + 1
     padded = F.pad(scores[:, 0], (radius, radius, radius, radius))
     wp = w + 2 * radius
-    row, col = flat_index // w, flat_index % w
+    # the width as a tensor: tensor-by-tensor integer division exports to ONNX with a dynamic width (a symbolic
+    # Python int in ``%`` does not), and is exact either way
+    width = flat_index.new_full((), w)
+    row = torch.div(flat_index, width, rounding_mode="floor")
+    col = flat_index - row * width
     window = torch.arange(side, device=scores.device)
     window_index = (window.view(side, 1) * wp + window.view(1, side)).view(1, 1, -1)
     gather_index = (row * wp + col).unsqueeze(-1) + window_index  # (B, K, side^2)
