@@ -7,7 +7,8 @@
 in the graph to multiples of 32; ``hykey_lit/onnx_export.py`` lists the inputs and outputs): onnxruntime runs it
 with no hykey_lit installed (README). ``--to reference`` writes the network in the HyKey release's checkpoint
 layout (its layer names, its widths in ``hyper_parameters``; docs/protocol.md, "Released checkpoints"), for the
-reference code and for anything that reads the released files. Any checkpoint ``load_detector`` reads (fit's or a released one) is accepted.
+reference code and for anything that reads the released files.
+Any checkpoint ``load_detector`` reads (fit's or a released one) is accepted.
 """
 
 from __future__ import annotations
