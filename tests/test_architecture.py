@@ -11,7 +11,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "src" / "hykey_lit"
 # docs/architecture.md's table; a package may import only packages of a lower layer (and itself)
 LAYERS = {
     "errors": 0,
-    "config_checks": 1, "atomic": 1, "spectra": 1, "configs": 1, "cli": 1,
+    "config_checks": 1, "atomic": 1, "spectra": 1, "configs": 1, "cli": 1, "progress": 1,
     "geometry": 2, "estimators": 2,
     "data": 3,
     "models": 4,
@@ -19,7 +19,7 @@ LAYERS = {
     "checkpoints": 6,
     "detector": 7,
     "training": 8, "evaluation": 8,
-    "fit": 9, "evaluate": 9, "infer": 9, "export": 9,
+    "fit": 9, "evaluate": 9, "infer": 9, "export": 9, "track": 9, "onnx_export": 8,
     "sweep": 10,  # a sweep runs fits
 }
 

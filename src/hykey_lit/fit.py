@@ -38,8 +38,10 @@ from .configs import packaged_config
 from .cpu_backend.cpu_memory import keep_freed_memory
 from .data import HyKeyDataModule
 from .models.spectral_input import needs_camera_frames
+from .progress import to_terminal
 from .training import CheckpointError, HyKeyLitModule, network_spec
 from .training.callbacks import default_callbacks
+from .training.log_progress import LogLines
 
 
 def wandb_mode() -> str:
@@ -94,6 +96,11 @@ def _reads_camera_frames(kind: str) -> bool:
         return needs_camera_frames(kind)
     except ValueError:  # the module's own check names the key and the choices
         return False
+
+
+def trainer_bar_wanted(trainer_config: dict[str, Any]) -> bool:
+    """The trainer shows progress (Lightning's default) unless the config switches it off."""
+    return trainer_config.get("enable_progress_bar") is not False
 
 
 def run_folder(runs_dir: str | Path, run_name: str) -> Path:
@@ -198,6 +205,8 @@ class HyKeyCLI(LightningCLI):
                             enable_version_counter=False),  # one last.ckpt per run folder: --ckpt_path last
             LearningRateMonitor(logging_interval="step"),
         ]
+        if trainer_bar_wanted(self._get(self.config_init, "trainer", default={})) and not to_terminal():
+            callbacks.append(LogLines())  # a log file gets lines, not a redrawn bar (training/log_progress.py)
         if cfg["early_stopping_patience"] is not None:
             callbacks.append(EarlyStopping(monitor="val/score", mode="max", patience=cfg["early_stopping_patience"],
                                            min_delta=0.001))
@@ -341,7 +350,9 @@ def run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None = None
             if not best and cli.trainer.global_step == 0 and announce:
                 print("notice: no training step ran (trainer.max_epochs 0?): the test below scores the initial, "
                       "untrained weights")
-            cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best, verbose=announce)
+            # Lightning's own table repeats ours below: on a terminal only (a log keeps one)
+            cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best,
+                             verbose=announce and to_terminal())
             results = getattr(cli.model, "test_results", None)
             if results:
                 outcome.test_results = results

@@ -29,6 +29,7 @@ from tqdm import tqdm
 
 from ..atomic import atomic_path
 from ..config_checks import ConfigError
+from ..progress import progress_bar
 from .bands import DARK_COUNTS, N_BANDS, RAW_P99_COUNTS, WAVELENGTHS_NM
 from .calibration import CameraCalibration
 from .checks import COUNT_MAX, SATURATED_WARNING, WAVELENGTH_FILE
@@ -192,7 +193,7 @@ def write_scenes(plans: list[Plan], gain: float, args: argparse.Namespace) -> li
         write_calibration_folder(out, CameraCalibration(camera_matrix=_intrinsics(args.intrinsics)))
     written = []
     total = sum(len(p.frames) for p in plans)
-    with tqdm(total=total, desc="convert", unit="frame", disable=not args.progress) as bar:
+    with progress_bar(total=total, desc="convert", unit="frame", disable=not args.progress) as bar:
         for plan in plans:
             scene = out / plan.name
             if scene.exists() and not args.overwrite:

@@ -13,8 +13,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from ..progress import progress_bar
 from .normalisation import BandStats, percentile_stats, save_band_stats
 from .samplers import evenly_spaced
 from .scene import Scene, discover_scenes, open_scene
@@ -27,7 +27,7 @@ def compute_band_stats(scenes: Sequence[Scene], frames_per_scene: int = 30, pixe
     rng = np.random.default_rng(seed)
     samples = []
     jobs = [(scene, i) for scene in scenes for i in evenly_spaced(len(scene), frames_per_scene)]
-    for scene, i in tqdm(jobs, desc="band stats", disable=not progress):
+    for scene, i in progress_bar(jobs, desc="band stats", disable=not progress):
         cube = scene.raw_cube(i).flatten(1).numpy()
         picks = rng.choice(cube.shape[1], size=min(pixels_per_frame, cube.shape[1]), replace=False)
         samples.append(cube[:, picks].T)

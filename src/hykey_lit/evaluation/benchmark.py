@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from ..data import HyKeyDataModule, SceneError, discover_scenes, open_scene
 from ..data.samplers import evenly_spaced
@@ -22,6 +21,7 @@ from ..geometry import fundamental_from_pose, sampson_distance, warp_points
 from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics
 from ..metrics.pose import FAILURE_DEG
 from ..metrics.scoring import PairScores
+from ..progress import progress_bar
 from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
 from .correspondence import exact_match_precision_recall
 
@@ -136,7 +136,7 @@ def export_predictions(detector: Any, config: EvalConfig, cache_dir: Path, overw
     rgb = getattr(detector, "modality", "hsi") == "rgb"
     stack = getattr(detector, "stack_rgb", False)
     jobs = [(source, ds, i) for source, ds, indices in _datasets(config, rgb, stack) for i in indices]
-    for source, ds, i in tqdm(jobs, desc=f"evaluate {detector.name}", unit="pair", disable=not progress):
+    for source, ds, i in progress_bar(jobs, desc=f"evaluate {detector.name}", unit="pair", disable=not progress):
         sample = ds[(i, 0)]
         if rgb and "rgb0" not in sample:
             scene = ds.scenes[ds.index[i][0]]

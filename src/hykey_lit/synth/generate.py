@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from ..data.bands import RAW_P99_COUNTS
 from ..data.demosaic import mosaic_from_cube
 from ..data.rgb import bayer_mosaic
 from ..data.writers import SceneWriter, save_array, write_calibration_folder, write_split
+from ..progress import progress_bar
 from ..spectra import xyz_to_srgb
 from .render import DARK_LEVEL, Lighting, field_stop, intrinsics, render, sensor_counts
 from .rgb_camera import Rig, calibrations, make_rig
@@ -207,7 +207,7 @@ def generate(out: str | Path, preset: str = "demo", seed: int = 0, progress: boo
     out = Path(out)
     roots = {"robotic": out / "robotic", "invivo": out / "invivo"}
     total = sum(s.frames for s in p.robotic + p.invivo)
-    bar = tqdm(total=total, desc=f"synth {preset}", unit="frame", disable=not progress)
+    bar = progress_bar(total=total, desc=f"synth {preset}", unit="frame", disable=not progress)
     organs: dict[str, _Organ] = {}
     rig = make_rig(intrinsics(p.height, p.width), (p.height, p.width))
     for source, specs in (("robotic", p.robotic), ("invivo", p.invivo)):
