@@ -221,6 +221,11 @@ class HyKeyCLI(LightningCLI):
         if not any(isinstance(p, CheckpointIO) for p in plugins):
             trainer_config["plugins"] = [*plugins, AtomicCheckpointIO()]  # no half-written checkpoint, ever
         trainer = self._instantiate_trainer(trainer_config, extra + callbacks)
+        if isinstance(trainer.accelerator, CPUAccelerator) and trainer_config.get("deterministic") is None:
+            # index_put_'s accumulating backward adds in thread order on a CPU: one step in a few hundred came out
+            # different in the last bits, and a seeded run drifted from its twin (docs/decisions.md). PyTorch's
+            # deterministic implementations fix the order; on a GPU `trainer.deterministic` stays the user's call
+            torch.use_deterministic_algorithms(True, warn_only=True)
         if cfg["keep_freed_memory"] and isinstance(trainer.accelerator, CPUAccelerator):
             keep_freed_memory()  # once per process; data loader workers fork after it and inherit it
         return trainer
@@ -301,7 +306,17 @@ def check_config(args: list[str] | dict[str, Any]) -> None:
 def run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None = None,
             announce: bool = True) -> FitOutcome:
     """One run: fit, then test the best checkpoint. ``args`` is a command line (the demo config is prepended
-    when it names none) or a complete config as a dict (what the sweeps build)."""
+    when it names none) or a complete config as a dict (what the sweeps build). PyTorch's deterministic-algorithm
+    setting (switched on for CPU runs) is the caller's again afterwards."""
+    deterministic = torch.are_deterministic_algorithms_enabled(), \
+        torch.is_deterministic_algorithms_warn_only_enabled()
+    try:
+        return _run_fit(args, callbacks, announce)
+    finally:
+        torch.use_deterministic_algorithms(deterministic[0], warn_only=deterministic[1])
+
+
+def _run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None, announce: bool) -> FitOutcome:
     if isinstance(args, dict):
         cli_args: list[str] | dict[str, Any] = args
     else:
