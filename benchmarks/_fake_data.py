@@ -17,7 +17,7 @@ from hykey_lit.data import (
     write_calibration_folder,
     write_split,
 )
-from hykey_lit.data.randomness import rng_for
+from hykey_lit.data.pairs.randomness import rng_for
 
 
 def smooth_cubes(n: int, h: int, w: int, seed: int = 0) -> torch.Tensor:

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hykey_lit.data.scene import discover_scenes, open_scene
-from hykey_lit.data.splits import read_splits
+from hykey_lit.data.formats.scene import discover_scenes, open_scene
+from hykey_lit.data.formats.splits import read_splits
 from hykey_lit.evaluation.correspondence import project_with_depth, visible_in
 from hykey_lit.metrics.pose import pair_pose_error
 

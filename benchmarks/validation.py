@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from _measure import measure_rounds, print_table
 from hykey_lit.data import sample_homography
-from hykey_lit.data.randomness import rng_for
+from hykey_lit.data.pairs.randomness import rng_for
 from hykey_lit.estimators import ransac_homography
 from hykey_lit.geometry import in_image, invert_homography, match_mnn, warp_points
 from hykey_lit.metrics import THRESHOLDS, pair_pose_error, planar_pair_metrics, submit_planar_pair

@@ -168,7 +168,7 @@ def write_release(root: Path, network: Any, test_frames: int = 27) -> dict[str, 
 
     import yaml
 
-    from hykey_lit.data.rgb import bayer_mosaic
+    from hykey_lit.data.formats.rgb import bayer_mosaic
     from hykey_lit.synth.rgb_camera import calibrations, make_rig
 
     h, w = 272, 512

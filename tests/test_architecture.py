@@ -15,7 +15,7 @@ LAYERS = {
     "geometry": 2, "estimators": 2,
     "data": 3,
     "models": 4,
-    "cpu_backend": 5, "synth": 5, "losses": 5, "metrics": 5, "viz": 5,
+    "cpu_backend": 5, "synth": 5, "convert": 5, "losses": 5, "metrics": 5, "viz": 5,
     "checkpoints": 6,
     "detector": 7,
     "training": 8, "evaluation": 8,
@@ -100,7 +100,7 @@ def test_no_module_imports_one_that_imports_it_back() -> None:
 
 def test_the_checker_sees_an_arrow_up() -> None:
     graph = imports()
-    assert "hykey_lit.data.bands" in graph["hykey_lit.models.spectral_input"]  # a real, allowed arrow is found
+    assert "hykey_lit.data.formats.bands" in graph["hykey_lit.models.spectral_input"]  # a real, allowed arrow is found
     assert "hykey_lit.models.kernels" in graph["hykey_lit.cpu_backend"]  # the registration, downwards
     assert LAYERS["models"] > LAYERS["data"] and LAYERS["cpu_backend"] > LAYERS["models"]
 
@@ -109,7 +109,7 @@ def test_the_models_band_count_is_the_cameras_and_import_hykey_lit_stays_light()
     import subprocess
     import sys
 
-    from hykey_lit.data.bands import N_BANDS
+    from hykey_lit.data.formats.bands import N_BANDS
     from hykey_lit.models.masking import CUBE_BANDS
 
     assert CUBE_BANDS == N_BANDS

@@ -1,4 +1,4 @@
-"""`python -m hykey_lit.data.convert`: users' cubes (ENVI, band images, .npy/.mat/HDF5) as scenes; the resampling
+"""`python -m hykey_lit.convert`: users' cubes (ENVI, band images, .npy/.mat/HDF5) as scenes; the resampling
 to the camera's bands against hand-computed band integrals; open_scene's refusals of certainly-wrong cubes."""
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 import yaml
 
+from hykey_lit.convert import main as convert_main
+from hykey_lit.convert.resample import ResampleError, band_matrix, to_camera_bands
 from hykey_lit.data import SceneError, open_scene
-from hykey_lit.data.bands import WAVELENGTHS_NM
-from hykey_lit.data.convert import main as convert_main
-from hykey_lit.data.normalisation import load_band_stats
-from hykey_lit.data.resample import ResampleError, band_matrix, to_camera_bands
+from hykey_lit.data.formats.bands import WAVELENGTHS_NM
+from hykey_lit.data.formats.normalisation import load_band_stats
 from hykey_lit.spectra import WAVELENGTHS, load_tables
 
 ILLUMINANT = "cie_led_b3"
@@ -350,7 +350,7 @@ def test_a_conversion_onto_a_full_disk_leaves_no_partial_scene(tmp_path: Path) -
         (tmp_path / name).mkdir()
         for i in range(frames):
             np.save(tmp_path / name / f"{i}.npy", (_texture(64, 64, 16, seed=i) * 900).astype(np.uint16))
-    convert = f"{sys.executable} -m hykey_lit.data.convert --no-progress --wavelengths {wavelengths} --out {disk}/out"
+    convert = f"{sys.executable} -m hykey_lit.convert --no-progress --wavelengths {wavelengths} --out {disk}/out"
     script = (f"mount -t tmpfs -o size=320k tmpfs {disk} && {convert} {tmp_path}/small > /dev/null && "
               f"{{ {convert} {tmp_path}/large > /dev/null; echo rc=$?; ls -A {disk}/out; "
               f"{sys.executable} -c 'import numpy, sys; print(numpy.load(sys.argv[1]).shape)' "

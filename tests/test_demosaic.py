@@ -6,8 +6,8 @@ import numpy as np
 import torch
 
 from hykey_lit.data import WAVELENGTHS_NM, demosaic, mosaic_from_cube
-from hykey_lit.data.bands import BAND_COL, BAND_ROW
-from hykey_lit.data.demosaic import demosaic_literal, demosaic_positions
+from hykey_lit.data.formats.bands import BAND_COL, BAND_ROW
+from hykey_lit.data.formats.demosaic import demosaic_literal, demosaic_positions
 
 CELL = {  # docs/protocol.md, Demosaicing: wavelength of the filter at (row, col)
     (0, 0): 570.223, (0, 1): 581.096, (0, 2): 589.134, (0, 3): 596.804,

@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 
 from hykey_lit.data import sample_homography, warp_points
-from hykey_lit.data.randomness import rng_for
+from hykey_lit.data.pairs.randomness import rng_for
 from hykey_lit.losses import (
     DescriptorLoss,
     DispersityPeakLoss,

@@ -10,10 +10,10 @@ import torch
 
 from helpers import write_dataset
 from hykey_lit.data import HyKeyDataModule, open_scene, sample_homography, warp_images, warp_points
-from hykey_lit.data.partner import choose_partner, partner_candidates
-from hykey_lit.data.photometric import photometric_augment
-from hykey_lit.data.randomness import rng_for
-from hykey_lit.data.samplers import MixedBatchSampler
+from hykey_lit.data.pairs.partner import choose_partner, partner_candidates
+from hykey_lit.data.pairs.photometric import photometric_augment
+from hykey_lit.data.pairs.randomness import rng_for
+from hykey_lit.data.pairs.samplers import MixedBatchSampler
 
 
 @pytest.mark.parametrize("preset", ["paper", "harder"])

@@ -10,8 +10,8 @@ import torch
 
 from helpers import write_dataset
 from hykey_lit.data import open_scene
-from hykey_lit.data.demosaic import demosaic
-from hykey_lit.data.partner import larger_motion_partner, motion_score
+from hykey_lit.data.formats.demosaic import demosaic
+from hykey_lit.data.pairs.partner import larger_motion_partner, motion_score
 from hykey_lit.evaluation.protocols import PROTOCOLS, resolve_protocol
 
 

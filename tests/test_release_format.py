@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from hykey_lit.data import open_scene
-from hykey_lit.data.rgb import bayer_mosaic, debayer
+from hykey_lit.data.formats.rgb import bayer_mosaic, debayer
 from hykey_lit.synth.generate import PRESETS, _Organ, write_scene
 from hykey_lit.synth.render import intrinsics
 from hykey_lit.synth.rgb_camera import make_rig

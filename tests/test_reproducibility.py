@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from hykey_lit.data import builtin
+from hykey_lit.data.pairs import builtin
 from hykey_lit.fit import main as fit_main
 
 

@@ -11,7 +11,7 @@ import torch
 
 from helpers import write_dataset, write_scene
 from hykey_lit.data import SceneError, discover_scenes, open_scene, read_poses, relative_pose
-from hykey_lit.data.poses import write_poses
+from hykey_lit.data.formats.poses import write_poses
 
 SCENE = "K1_lap_close_acquisition_2024-08-28_22-00-00"
 
@@ -279,7 +279,7 @@ def test_unreadable_split_and_calibration_files_name_the_file(robotic_root: Path
 
 
 def test_saturated_and_motionless_scenes_are_warned_about_once(robotic_root: Path) -> None:
-    from hykey_lit.data.poses import read_poses, write_poses
+    from hykey_lit.data.formats.poses import read_poses, write_poses
 
     scene_dir = robotic_root / SCENE
     frame = np.full(MOSAIC_SHAPE, 1023, np.uint16)

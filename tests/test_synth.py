@@ -175,7 +175,7 @@ def test_tiny_data_reads_with_open_scene_and_the_datamodule(tiny_data: dict) -> 
 
 def _neighbour_motion(poses: list[np.ndarray]) -> np.ndarray:
     """Rotation (deg) between consecutive camera-to-world poses."""
-    from hykey_lit.data.poses import relative_pose
+    from hykey_lit.data.formats.poses import relative_pose
 
     angles = []
     for a, b in zip(poses[:-1], poses[1:]):

@@ -54,7 +54,8 @@ def test_track_a_generated_scene_with_sift(tiny_data: dict, tmp_path: Path, caps
     assert 0 < summary["survival"]["1"] <= 1
     # SIFT on smooth synthetic tissue a frame apart: its tracks stay within a few pixels of the truth
     assert 0 <= summary["median_drift_px"]["1"] < 3
-    rows = list(csv.DictReader(open(tmp_path / "t" / "tracks.csv")))
+    with open(tmp_path / "t" / "tracks.csv") as f:
+        rows = list(csv.DictReader(f))
     assert {r["age"] for r in rows} >= {"0", "1"} and all(r["drift_px"] == "0.000" for r in rows if r["age"] == "0")
     invivo = sorted(Path(tiny_data["invivo"]).iterdir())[0]
     main(["--detector", "sift", "--scene", str(invivo), "--out", str(tmp_path / "v"), "--no-progress", "--no-video"])

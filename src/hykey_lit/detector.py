@@ -33,7 +33,7 @@ class Detector:
     """
 
     def __init__(self, path: str | Path, device: str | torch.device = "cpu", top_k: int = 1024) -> None:
-        from .data.normalisation import load_band_stats
+        from .data.formats.normalisation import load_band_stats
 
         loaded = load_network(path, map_location=device)
         self.network = loaded.network.to(device)

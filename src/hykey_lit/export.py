@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> Path:
     target.add_argument("--to", choices=["reference"], help="write a checkpoint in this layout (to the file OUT)")
     parser.add_argument("out", nargs="?", help="with --to: the file to write")
     parser.add_argument("--top-k", type=positive_int, default=1024, help="--onnx: keypoints per image (1024)")
-    args = parser.parse_args(argv)
+    args = parser.parse_intermixed_args(argv)  # ``CKPT --to reference OUT``: the file after the option
     if args.to and not args.out:
         parser.error("--to reference needs the file to write: ... --to reference OUT.ckpt")
     target_path = args.onnx or args.out

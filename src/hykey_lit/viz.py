@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .data.bands import PSEUDO_RGB_BANDS
+from .data.formats.bands import PSEUDO_RGB_BANDS
 
 
 def pseudo_rgb(cube: torch.Tensor | np.ndarray) -> np.ndarray:

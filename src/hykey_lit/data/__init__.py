@@ -1,17 +1,17 @@
 """Data: scenes on disk, training pairs, the half-and-half DataModule, and writers for the same formats."""
 
-from .bands import PSEUDO_RGB_BANDS, WAVELENGTHS_NM
-from .calibration import CameraCalibration, read_calibration, write_calibration
-from .datamodule import HyKeyDataModule
-from .datasets import InVivoDataset, PairDataset, RoboticDataset, collate_pairs
-from .demosaic import demosaic, mosaic_from_cube
-from .errors import SceneError
-from .homography import WARP_PRESETS, sample_homography, warp_images, warp_points
-from .normalisation import BandStats, load_band_stats, save_band_stats
-from .poses import read_poses, relative_pose, write_poses
-from .scene import Scene, discover_scenes, open_scene
-from .splits import read_split, read_splits
-from .writers import SceneWriter, cube_to_raw_mosaic, write_calibration_folder, write_split
+from .formats.bands import PSEUDO_RGB_BANDS, WAVELENGTHS_NM
+from .formats.calibration import CameraCalibration, read_calibration, write_calibration
+from .formats.demosaic import demosaic, mosaic_from_cube
+from .formats.errors import SceneError
+from .formats.normalisation import BandStats, load_band_stats, save_band_stats
+from .formats.poses import read_poses, relative_pose, write_poses
+from .formats.scene import Scene, discover_scenes, open_scene
+from .formats.splits import read_split, read_splits
+from .formats.writers import SceneWriter, cube_to_raw_mosaic, write_calibration_folder, write_split
+from .pairs.datamodule import HyKeyDataModule
+from .pairs.datasets import InVivoDataset, PairDataset, RoboticDataset, collate_pairs
+from .pairs.homography import WARP_PRESETS, sample_homography, warp_images, warp_points
 
 __all__ = [
     "PSEUDO_RGB_BANDS", "WAVELENGTHS_NM", "WARP_PRESETS", "BandStats", "CameraCalibration", "HyKeyDataModule",

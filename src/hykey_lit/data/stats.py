@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from ..progress import progress_bar
-from .normalisation import BandStats, percentile_stats, save_band_stats
-from .samplers import evenly_spaced
-from .scene import Scene, discover_scenes, open_scene
+from .formats.normalisation import BandStats, percentile_stats, save_band_stats
+from .formats.scene import Scene, discover_scenes, open_scene
+from .pairs.samplers import evenly_spaced
 
 
 def compute_band_stats(scenes: Sequence[Scene], frames_per_scene: int = 30, pixels_per_frame: int = 4000,

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from ..data import HyKeyDataModule, SceneError, discover_scenes, open_scene
-from ..data.samplers import evenly_spaced
+from ..data.pairs.samplers import evenly_spaced
 from ..estimators import RelativePoseEstimator
 from ..geometry import fundamental_from_pose, sampson_distance, warp_points
 from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics

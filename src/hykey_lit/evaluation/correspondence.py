@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ..data.scene import Scene
+from ..data.formats.scene import Scene
 from ..geometry.camera import project_with_depth
 
 

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ..data.bands import DARK_COUNTS, N_BANDS
+from ..data.formats.bands import DARK_COUNTS, N_BANDS
 
 KINDS = ("hsi", "rgb", "mean", "camera", "bands=...")
 CAMERA_CHANNELS = 3  # appended after the 16 bands when the input is the registered RGB camera frame
@@ -61,7 +61,7 @@ class SpectralInput(nn.Module):
         self.kind_text = kind
         self.kind, self.picks = parse_input(kind)
         if self.kind == "rgb":
-            from ..data.normalisation import load_band_stats
+            from ..data.formats.normalisation import load_band_stats
             from ..spectra import bands_to_xyz_matrix
 
             if band_lo is None or band_hi is None:

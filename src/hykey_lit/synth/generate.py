@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..data.bands import RAW_P99_COUNTS
-from ..data.demosaic import mosaic_from_cube
-from ..data.rgb import bayer_mosaic
-from ..data.writers import SceneWriter, save_array, write_calibration_folder, write_split
+from ..data.formats.bands import RAW_P99_COUNTS
+from ..data.formats.demosaic import mosaic_from_cube
+from ..data.formats.rgb import bayer_mosaic
+from ..data.formats.writers import SceneWriter, save_array, write_calibration_folder, write_split
 from ..progress import progress_bar
 from ..spectra import xyz_to_srgb
 from .render import DARK_LEVEL, Lighting, field_stop, intrinsics, render, sensor_counts

@@ -15,8 +15,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..data.bands import DARK_COUNTS
-from ..data.writers import quantise_counts
+from ..data.formats.bands import DARK_COUNTS
+from ..data.formats.writers import quantise_counts
 from ..spectra import band_integrals, load_tables
 from .surface import HeightMap, ray_cast
 

@@ -13,8 +13,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..data.bands import WAVELENGTHS_NM
-from ..data.scene import Scene, discover_scenes, open_scene
+from ..data.formats.bands import WAVELENGTHS_NM
+from ..data.formats.scene import Scene, discover_scenes, open_scene
 from .generate import REAL_RAW_HI
 from .tissue import CLASS_NAMES, OXY_PATCH, PARENCHYMA
 

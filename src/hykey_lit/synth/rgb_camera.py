@@ -15,7 +15,12 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..data.calibration import CameraCalibration, StereoCalibration, registration_homographies, stereo_from_extrinsics
+from ..data.formats.calibration import (
+    CameraCalibration,
+    StereoCalibration,
+    registration_homographies,
+    stereo_from_extrinsics,
+)
 
 RGB_ASPECT = 2448 / 2048  # the release's FLIR camera, W / H
 RGB_HFOV_DEG = 75.0  # wider than the HSI camera's ~70 deg, so the registered RGB covers the cube

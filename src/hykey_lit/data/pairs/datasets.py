@@ -10,13 +10,13 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from .bands import N_BANDS
-from .errors import SceneError
+from ..formats.bands import N_BANDS
+from ..formats.errors import SceneError
+from ..formats.scene import Scene
 from .homography import WarpPreset, sample_homography, warp_images
 from .partner import choose_partner, fixed_partner, larger_motion_partner
 from .photometric import photometric_augment
 from .randomness import STREAM_HOMOGRAPHY, STREAM_PARTNER, STREAM_PHOTOMETRIC, rng_for
-from .scene import Scene
 
 SampleKey = int | tuple[int, int]  # index, or (index, epoch) as the samplers yield it
 

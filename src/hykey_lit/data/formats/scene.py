@@ -257,6 +257,188 @@ def discover_scenes(root: str | Path) -> list[Path]:
                   if p.is_dir() and (p / "HSI").is_dir() and not p.name.startswith("HE_") and p.name != "calibration")
 
 
+@dataclass
+class _Opening:
+    """What the checks of ``open_scene`` learn about a scene folder, one after the other."""
+
+    path: Path
+    kind: SceneKind
+    calibration_dir: Path
+    radiometric: bool
+    check_values: bool | None
+    band_stats: BandStats | str | Path | None
+    frame_ids: list[int] = field(default_factory=list)
+    files: list[Path] = field(default_factory=list)
+    shape: tuple[int, ...] = ()
+    cube_size: tuple[int, int] = (0, 0)
+    white: Reference | None = None
+    dark: Reference | None = None
+    exposures: dict[int, float] | None = None
+    poses: dict[int, np.ndarray] | None = None
+    calibration: CameraCalibration | None = None
+    rgb_to_hsi: np.ndarray | None = None
+    rgb_note: str | None = None
+    has_depth: bool = False
+
+    @property
+    def robotic(self) -> bool:
+        return self.kind == "robotic"
+
+
+def _frames(o: _Opening) -> None:
+    """``HSI/`` holds frames named by 8-digit ids in lower-case ``.npy``; a gap in the ids is said once."""
+    hsi = o.path / "HSI"
+    if not hsi.is_dir():
+        raise SceneError(hsi, "no HSI/ folder of frames")
+    files = sorted(hsi.glob("*.npy"))
+    other_case = sorted(f.name for f in hsi.iterdir() if f.suffix.lower() == ".npy" and f.suffix != ".npy")
+    if other_case:
+        raise SceneError(hsi / other_case[0], "frame files end in lower-case .npy (this one would be left out)")
+    strays = [f.name for f in files if not FRAME_NAME.match(f.name)]
+    if strays:
+        raise SceneError(hsi / strays[0], "frame files must be named by an 8-digit frame id (00000042.npy)")
+    if not files:
+        raise SceneError(hsi, "no frames (HSI/########.npy)")
+    o.files, o.frame_ids = files, [int(f.stem) for f in files]
+    gaps = [(a, b) for a, b in zip(o.frame_ids, o.frame_ids[1:]) if b != a + 1]
+    if gaps:  # fine if intended (a subsampled video); partners are taken by position, so say so once
+        first, missing = gaps[0][0], sum(b - a - 1 for a, b in gaps)
+        warnings.warn(f"{hsi}: {missing} frame ids are missing between {o.frame_ids[0]} and {o.frame_ids[-1]} "
+                      f"(first gap after {first:08d}.npy): real partners are taken by position in the frame list",
+                      stacklevel=4)
+
+
+def _wavelengths(o: _Opening) -> None:
+    """A ``wavelengths_nm.txt`` beside ``HSI/`` states the camera's 16 ascending bands."""
+    if (o.path / WAVELENGTH_FILE).exists():
+        check_wavelength_file(o.path / WAVELENGTH_FILE)
+
+
+def _frame_headers(o: _Opening) -> None:
+    """Every frame has the first one's shape (a mosaic with sides multiples of 4, or an H x W x 16 cube) and a
+    dtype the camera writes; the values are scanned now when they total at most 1 GiB."""
+    o.shape, dtype = _frame_header(o.files[0])
+    _check_frame_shape(o.files[0], o.shape, o.kind)
+    o.cube_size = (o.shape[0] // MOSAIC, o.shape[1] // MOSAIC) if len(o.shape) == 2 else (o.shape[0], o.shape[1])
+    total = 0
+    for f in o.files:
+        f_shape, f_dtype = _frame_header(f)
+        if f_shape != o.shape:
+            raise SceneError(f, f"shape {f_shape}, expected {o.shape} like {o.files[0].name}")
+        _check_dtype(f, f_dtype)
+        total += int(np.prod(f_shape)) * f_dtype.itemsize
+    if o.check_values is None:
+        o.check_values = total <= VALUE_SCAN_LIMIT_BYTES
+
+
+def _frame_values(o: _Opening) -> None:
+    """No NaN, negative, all-zero, saturated or out-of-range frames (``checks.check_counts``)."""
+    if o.check_values:
+        for f in o.files:
+            check_counts(f, load_frame(f, o.shape))
+
+
+def _references(o: _Opening) -> None:
+    """White and dark references (required for robotic scenes and reflectance) at one exposure, shaped as the
+    frames, the white above the dark."""
+    o.white = _find_reference(o.path, "white", required=o.robotic or o.radiometric)
+    o.dark = _find_reference(o.path, "dark", required=o.robotic or o.radiometric or o.white is not None)
+    white, dark = o.white, o.dark
+    if white is not None and dark is None:
+        raise SceneError(o.path / "dark_<exposure>_<info>.npy", "white reference present but no dark reference")
+    if white is None or dark is None:
+        return
+    if white.exposure != dark.exposure:
+        raise SceneError(dark.path, f"dark exposure {dark.exposure:g} µs differs from white {white.exposure:g} µs")
+    for ref in (white, dark):
+        ref_shape, ref_dtype = _frame_header(ref.path)
+        if ref_shape != o.shape:
+            raise SceneError(ref.path, f"shape {ref_shape}, expected {o.shape} like the frames")
+        _check_dtype(ref.path, ref_dtype)
+    if white.exposure <= 0:
+        raise SceneError(white.path, f"exposure {white.exposure:g} µs in the name: must be > 0")
+    white_frame, dark_frame = load_frame(white.path, o.shape), load_frame(dark.path, o.shape)
+    check_counts(white.path, white_frame, reference=True)
+    check_references(white.path, white_frame, dark_frame)
+
+
+def _frame_log(o: _Opening) -> None:
+    """``frame_log.csv`` (required for robotic scenes and reflectance): positive exposures, one per frame for
+    reflectance."""
+    log = o.path / "frame_log.csv"
+    if log.exists():
+        o.exposures = read_exposures(log)
+    elif o.robotic or o.radiometric:
+        raise SceneError(log, "missing (needed for exposures)")
+    if o.exposures is not None:
+        bad = [fid for fid, e in o.exposures.items() if not e > 0]
+        if bad:
+            raise SceneError(log, f"camera_exposure_hsi of frame {bad[0]} is {o.exposures[bad[0]]:g} µs: must be > 0")
+    if o.radiometric:
+        missing = [fid for fid in o.frame_ids if fid not in (o.exposures or {})]
+        if missing:
+            raise SceneError(log, f"no exposure for frame {missing[0]}")
+
+
+def _poses(o: _Opening) -> None:
+    """A robotic scene has a pose for every frame (unit quaternions), and the camera moves."""
+    if not o.robotic:
+        return
+    pose_file = o.path / "hsi_poses.csv"
+    if not pose_file.exists():
+        raise SceneError(pose_file, "missing: a robotic scene needs camera poses")
+    o.poses = read_poses(pose_file)
+    missing = [fid for fid in o.frame_ids if fid not in o.poses]
+    if missing:
+        raise SceneError(pose_file, f"no pose for frame {missing[0]}")
+    check_poses_move(pose_file, {fid: o.poses[fid] for fid in o.frame_ids})
+
+
+def _calibration(o: _Opening) -> None:
+    """``<calibration>/HSI/calibration_data.xml`` (required for robotic scenes): intrinsics that fit the cube."""
+    calib_file = o.calibration_dir / HSI_CALIBRATION
+    if calib_file.exists() or o.robotic:
+        o.calibration = read_calibration(calib_file)
+        check_intrinsics(calib_file, o.calibration.camera_matrix, o.cube_size)
+
+
+def _rgb_camera(o: _Opening) -> None:
+    """``RGB/`` frames and the registration to the cube (``_rgb_registration``)."""
+    o.rgb_to_hsi, o.rgb_note = _rgb_registration(o.path, o.calibration_dir, o.frame_ids)
+
+
+def _depth(o: _Opening) -> None:
+    """A ``depth/`` folder (generated scenes) has a finite map of the cube's size for every frame."""
+    o.has_depth = (o.path / "depth").is_dir()
+    if not o.has_depth:
+        return
+    for fid in o.frame_ids:
+        depth_file = o.path / "depth" / f"{fid:08d}.npy"
+        if not depth_file.exists():
+            raise SceneError(depth_file, "missing depth map for this frame")
+        depth_shape, _ = _frame_header(depth_file)
+        if depth_shape != o.cube_size:
+            raise SceneError(depth_file, f"depth map of shape {depth_shape}, the cube is {o.cube_size}")
+        if o.check_values:
+            load_frame(depth_file, o.cube_size)  # NaN or infinite depths are refused
+
+
+def _band_stats(o: _Opening) -> None:
+    """The band stats (given, a file, or the camera's) hold the camera's 16 bands."""
+    if o.band_stats is None or isinstance(o.band_stats, (str, Path)):
+        o.band_stats = load_band_stats(o.band_stats, o.radiometric)
+    if len(o.band_stats.lo) != N_BANDS:
+        raise SceneError(o.path, f"band stats hold {len(o.band_stats.lo)} bands, the camera has {N_BANDS}")
+
+
+# ``open_scene``'s checks in the order they run: each names the file and the problem (``SceneError``) or records
+# what it read; a new check is a function here and a line in this list.
+SCENE_CHECKS = (("frames", _frames), ("wavelengths", _wavelengths), ("frame headers", _frame_headers),
+                ("frame values", _frame_values), ("references", _references), ("frame log", _frame_log),
+                ("poses", _poses), ("calibration", _calibration), ("rgb camera", _rgb_camera), ("depth", _depth),
+                ("band stats", _band_stats))
+
+
 def open_scene(
     path: str | Path,
     *,
@@ -267,7 +449,7 @@ def open_scene(
     check_values: bool | None = None,
     whole_counts: bool = False,
 ) -> Scene:
-    """Open and validate a scene folder.
+    """Open and validate a scene folder (the checks of ``SCENE_CHECKS``, in order).
 
     Args:
         path: the scene folder (``HSI/########.npy`` frames, ...).
@@ -287,121 +469,15 @@ def open_scene(
     if not path.is_dir():
         raise SceneError(path, "scene folder not found")
     kind = kind or ("robotic" if (path / "hsi_poses.csv").exists() else "invivo")
-    robotic = kind == "robotic"
-
-    hsi = path / "HSI"
-    if not hsi.is_dir():
-        raise SceneError(hsi, "no HSI/ folder of frames")
-    files = sorted(hsi.glob("*.npy"))
-    other_case = sorted(f.name for f in hsi.iterdir() if f.suffix.lower() == ".npy" and f.suffix != ".npy")
-    if other_case:
-        raise SceneError(hsi / other_case[0], "frame files end in lower-case .npy (this one would be left out)")
-    strays = [f.name for f in files if not FRAME_NAME.match(f.name)]
-    if strays:
-        raise SceneError(hsi / strays[0], "frame files must be named by an 8-digit frame id (00000042.npy)")
-    if not files:
-        raise SceneError(hsi, "no frames (HSI/########.npy)")
-    frame_ids = [int(f.stem) for f in files]
-    gaps = [(a, b) for a, b in zip(frame_ids, frame_ids[1:]) if b != a + 1]
-    if gaps:  # fine if intended (a subsampled video); partners are taken by position, so say so once
-        first, missing = gaps[0][0], sum(b - a - 1 for a, b in gaps)
-        warnings.warn(f"{hsi}: {missing} frame ids are missing between {frame_ids[0]} and {frame_ids[-1]} (first "
-                      f"gap after {first:08d}.npy): real partners are taken by position in the frame list",
-                      stacklevel=2)
-    if (path / WAVELENGTH_FILE).exists():
-        check_wavelength_file(path / WAVELENGTH_FILE)
-
-    shape, dtype = _frame_header(files[0])
-    _check_frame_shape(files[0], shape, kind)
-    cube_size = (shape[0] // MOSAIC, shape[1] // MOSAIC) if len(shape) == 2 else (shape[0], shape[1])
-    total = 0
-    for f in files:
-        f_shape, f_dtype = _frame_header(f)
-        if f_shape != shape:
-            raise SceneError(f, f"shape {f_shape}, expected {shape} like {files[0].name}")
-        _check_dtype(f, f_dtype)
-        total += int(np.prod(f_shape)) * f_dtype.itemsize
-    if check_values is None:
-        check_values = total <= VALUE_SCAN_LIMIT_BYTES
-    if check_values:
-        for f in files:
-            check_counts(f, load_frame(f, shape))
-
-    white = _find_reference(path, "white", required=robotic or radiometric)
-    dark = _find_reference(path, "dark", required=robotic or radiometric or white is not None)
-    if white is not None and dark is None:
-        raise SceneError(path / "dark_<exposure>_<info>.npy", "white reference present but no dark reference")
-    if white is not None and dark is not None:
-        if white.exposure != dark.exposure:
-            raise SceneError(dark.path, f"dark exposure {dark.exposure:g} µs differs from white {white.exposure:g} µs")
-        for ref in (white, dark):
-            ref_shape, ref_dtype = _frame_header(ref.path)
-            if ref_shape != shape:
-                raise SceneError(ref.path, f"shape {ref_shape}, expected {shape} like the frames")
-            _check_dtype(ref.path, ref_dtype)
-        if white.exposure <= 0:
-            raise SceneError(white.path, f"exposure {white.exposure:g} µs in the name: must be > 0")
-        white_frame, dark_frame = load_frame(white.path, shape), load_frame(dark.path, shape)
-        check_counts(white.path, white_frame, reference=True)
-        check_references(white.path, white_frame, dark_frame)
-
-    exposures = None
-    log = path / "frame_log.csv"
-    if log.exists():
-        exposures = read_exposures(log)
-    elif robotic or radiometric:
-        raise SceneError(log, "missing (needed for exposures)")
-    if exposures is not None:
-        bad = [fid for fid, e in exposures.items() if not e > 0]
-        if bad:
-            raise SceneError(log, f"camera_exposure_hsi of frame {bad[0]} is {exposures[bad[0]]:g} µs: must be > 0")
-    if radiometric:
-        assert exposures is not None
-        missing = [fid for fid in frame_ids if fid not in exposures]
-        if missing:
-            raise SceneError(log, f"no exposure for frame {missing[0]}")
-
-    poses = None
-    if robotic:
-        pose_file = path / "hsi_poses.csv"
-        if not pose_file.exists():
-            raise SceneError(pose_file, "missing: a robotic scene needs camera poses")
-        poses = read_poses(pose_file)
-        missing = [fid for fid in frame_ids if fid not in poses]
-        if missing:
-            raise SceneError(pose_file, f"no pose for frame {missing[0]}")
-        check_poses_move(pose_file, {fid: poses[fid] for fid in frame_ids})
-
-    calib_dir = Path(calibration_dir) if calibration_dir is not None else path.parent / "calibration"
-    calib_file = calib_dir / HSI_CALIBRATION
-    calibration = None
-    if calib_file.exists() or robotic:
-        calibration = read_calibration(calib_file)
-        check_intrinsics(calib_file, calibration.camera_matrix, cube_size)
-
-    rgb_to_hsi, rgb_note = _rgb_registration(path, calib_dir, frame_ids)
-
-    has_depth = (path / "depth").is_dir()
-    if has_depth:
-        for fid in frame_ids:
-            depth_file = path / "depth" / f"{fid:08d}.npy"
-            if not depth_file.exists():
-                raise SceneError(depth_file, "missing depth map for this frame")
-            depth_shape, _ = _frame_header(depth_file)
-            if depth_shape != cube_size:
-                raise SceneError(depth_file, f"depth map of shape {depth_shape}, the cube is {cube_size}")
-            if check_values:
-                load_frame(depth_file, cube_size)  # NaN or infinite depths are refused
-
-    if band_stats is None or isinstance(band_stats, (str, Path)):
-        band_stats = load_band_stats(band_stats, radiometric)
-    if len(band_stats.lo) != N_BANDS:
-        raise SceneError(path, f"band stats hold {len(band_stats.lo)} bands, the camera has {N_BANDS}")
-
-    return Scene(path=path, kind=kind, frame_ids=frame_ids, frame_shape=shape, calibration=calibration,
-                 band_stats=band_stats, radiometric=radiometric, poses=poses, exposures=exposures,
-                 white=white, dark=dark, has_depth=has_depth, values_checked=check_values,
-                 whole_counts=whole_counts, rgb_to_hsi=rgb_to_hsi, rgb_note=rgb_note)
+    o = _Opening(path, kind, Path(calibration_dir) if calibration_dir is not None else path.parent / "calibration",
+                 radiometric, check_values, band_stats)
+    for _name, check in SCENE_CHECKS:
+        check(o)
+    assert isinstance(o.band_stats, BandStats)
+    return Scene(path=path, kind=kind, frame_ids=o.frame_ids, frame_shape=o.shape, calibration=o.calibration,
+                 band_stats=o.band_stats, radiometric=radiometric, poses=o.poses, exposures=o.exposures,
+                 white=o.white, dark=o.dark, has_depth=o.has_depth, values_checked=bool(o.check_values),
+                 whole_counts=whole_counts, rgb_to_hsi=o.rgb_to_hsi, rgb_note=o.rgb_note)
 
 
 def _rgb_registration(path: Path, calib_dir: Path, frame_ids: list[int]) -> tuple[np.ndarray | None, str | None]:

@@ -10,15 +10,15 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader
 
-from .. import config_checks as checks
-from ..config_checks import ConfigError
+from ... import config_checks as checks
+from ...config_checks import ConfigError
+from ..formats.errors import SceneError
+from ..formats.normalisation import BandStats, load_band_stats
+from ..formats.scene import Scene, open_scene
+from ..formats.splits import read_splits, split_file
 from .builtin import builtin_folder, provision
 from .datasets import InVivoDataset, PairConcat, PairDataset, RoboticDataset, collate_pairs
-from .errors import SceneError
-from .normalisation import BandStats, load_band_stats
 from .samplers import MixedBatchSampler, ShardedBatchSampler, evenly_spaced
-from .scene import Scene, open_scene
-from .splits import read_splits, split_file
 
 # the band stats the HyKey release ships beside its split files
 RELEASE_BAND_STATS = Path("configs") / "band_stats.npz"

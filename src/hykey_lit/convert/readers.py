@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from ..config_checks import ConfigError
-from .errors import SceneError
+from ..data.formats.errors import SceneError
 from .resample import ResampleError, check_wavelengths
 
 IMAGE_SUFFIXES = {".png", ".tif", ".tiff"}

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from kornia.geometry.conversions import quaternion_to_rotation_matrix, rotation_matrix_to_quaternion
 
-from ..geometry.camera import relative_pose  # noqa: F401 - where data users have found it
+from ...geometry.camera import relative_pose  # noqa: F401 - where data users have found it
 from .errors import SceneError, read_csv_rows
 
 QUATERNION_NORM_TOLERANCE = 1e-3

@@ -63,7 +63,7 @@ def check_bands_vary(path: Path, frame: np.ndarray) -> None:
         b = int(constant[0])
         raise SceneError(path, f"band {b} ({WAVELENGTHS_NM[b]:.0f} nm) is constant ({float(lo[b]):g}) over the frame"
                                f"{f', as are {constant.size - 1} more' if constant.size > 1 else ''}: a missing or "
-                               "dead band? (python -m hykey_lit.data.convert resamples other spectral samplings)")
+                               "dead band? (python -m hykey_lit.convert resamples other spectral samplings)")
 
 
 WAVELENGTH_FILE = "wavelengths_nm.txt"  # optional, beside HSI/: the frames' band wavelengths, in order
@@ -85,7 +85,7 @@ def check_wavelength_file(path: Path) -> None:
     if far.any():
         b = int(np.argmax(far))
         raise SceneError(path, f"band {b} is at {values[b]:g} nm, the camera's is {WAVELENGTHS_NM[b]:.1f} nm: "
-                               "resample with python -m hykey_lit.data.convert")
+                               "resample with python -m hykey_lit.convert")
 
 
 def check_references(white_path: Path, white: np.ndarray, dark: np.ndarray) -> None:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..config_checks import ConfigError
+from ...config_checks import ConfigError
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from kornia.geometry.transform import get_perspective_transform
 
-from ..geometry import warp_images, warp_points
+from ...geometry import warp_images, warp_points
 from .randomness import truncated_normal
 
 __all__ = ["WARP_PRESETS", "WarpPreset", "sample_homography", "warp_images", "warp_points"]

@@ -17,7 +17,7 @@ from typing import Literal
 
 import numpy as np
 
-from .bands import N_BANDS, WAVELENGTHS_NM
+from ..data.formats.bands import N_BANDS, WAVELENGTHS_NM
 
 Values = Literal["reflectance", "counts"]
 CAMERA_BAND_TOLERANCE_NM = 2.0  # input bands this close to the camera's are the camera's bands

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import Refusal
+from ...errors import Refusal
 
 
 class SceneError(ValueError, Refusal):
