@@ -38,7 +38,7 @@ def progress_options(stream: Any = None) -> dict[str, Any]:
     stream = sys.stderr if stream is None else stream
     if to_terminal(stream):
         return {}
-    return {"file": _Lines(stream), "mininterval": LOG_INTERVAL_S, "ascii": True}
+    return {"file": _Lines(stream), "mininterval": LOG_INTERVAL_S, "maxinterval": LOG_INTERVAL_S, "ascii": True}
 
 
 def progress_bar(iterable: Any = None, **kwargs: Any) -> tqdm:

@@ -29,7 +29,7 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m hykey_lit.sweep", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    for name in ("run", "worker", "status", "report"):
+    for name in ("run", "worker", "status", "report", "plan"):
         p = sub.add_parser(name, help=argparse.SUPPRESS if name == "worker" else None)
         p.add_argument("file", type=Path, help="a sweep file: ablations/*.yaml or sweeps/*.yaml")
         p.add_argument("--scale", choices=SCALES, default=None,
@@ -45,11 +45,18 @@ def _parser() -> argparse.ArgumentParser:
         if name == "run":
             p.add_argument("--workers", type=int, default=1, help="parallel worker processes on this machine")
             p.add_argument("--retry-failed", action="store_true", help="queue cells whose trial raised again")
+        if name in ("report", "plan"):
+            p.add_argument("--compare-to", default=None, metavar="CELL",
+                           help="paired differences against this cell (default: the file's report.compare_to)")
+        if name == "plan":
+            p.add_argument("--detect", type=float, required=True, help="the difference to detect, in the metric's "
+                                                                       "reported unit (points of mAA@10: 3)")
+            p.add_argument("--metric", default=None, help="a report metric's label (default: the file's first)")
+            p.add_argument("--power", type=float, default=0.8)
+            p.add_argument("--alpha", type=float, default=0.05)
         if name == "report":
             p.add_argument("--out", type=Path, default=None, help="folder (default: <runs_dir>/<study>/report)")
             p.add_argument("--no-wandb", action="store_true", help="do not log the W&B summary run")
-            p.add_argument("--compare-to", default=None, metavar="CELL",
-                           help="paired differences against this cell (default: the file's report.compare_to)")
     return parser
 
 
@@ -158,17 +165,23 @@ def _main(argv: list[str] | None = None) -> int:
     from .report import status_text, write_report
     from .worker import work
 
-    if args.command in ("status", "report"):
+    if args.command in ("status", "report", "plan"):
         import optuna
 
         optuna.logging.set_verbosity(optuna.logging.WARNING)  # no "Using an existing study" line
-    if args.command in ("status", "report"):
+    if args.command in ("status", "report", "plan"):
         db = _sqlite_file(args.storage or spec.storage)
         if db is not None and not db.exists():  # read-only commands never create a study's database
             print(f"{spec.name}: no study yet ({db} does not exist; `sweep run` creates it)")
             return 0
     if args.command == "status":
         print(status_text(spec, read_study(spec, args.scale, args.storage)))
+        return 0
+    if args.command == "plan":
+        from .plan import plan_text
+
+        print(plan_text(spec, read_study(spec, args.scale, args.storage), args.detect, args.metric, args.power,
+                        args.alpha))
         return 0
     if args.command == "report":
         study = read_study(spec, args.scale, args.storage)
