@@ -61,9 +61,12 @@ def main(argv: list[str] | None = None) -> None:
             path = export_onnx(net, Path(folder) / "net.onnx", top_k=args.top_k)
             session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
         plain = ExportableDetector(net, args.top_k)
-        compiled = None if args.no_compile else torch.compile(plain)
         for size in args.sizes:
             h, w = (int(v) for v in size.split("x"))
+            # one static compilation per size: inductor's dynamic-shape recompilation fails on this graph in
+            # torch 2.13 ("ValueRangeError: Invalid ranges"); a fresh compile per shape is what deployment does anyway
+            torch._dynamo.reset()
+            compiled = None if args.no_compile else torch.compile(plain, dynamic=False)
             x = torch.rand(1, 16, h, w) * 0.8 + 0.1
 
             def eager_kernels() -> object:

@@ -6,8 +6,8 @@
 Each frame is detected on its own; consecutive frames are matched by the detector's own rule (mutual nearest
 descriptors), and a match continues the track its first point belongs to: a track ends at the first frame where
 its point has no match (``chain_tracks``). Written to the output folder: ``tracks.csv`` (one row per track and
-frame), ``tracks.gif`` (the video with every live track's recent path drawn), ``survival.png`` (the share of
-tracks alive n frames after they start), and ``summary.json``.
+frame), ``tracks.gif`` (the video with every live track of 3 frames or more drawn with its recent path),
+``survival.png`` (the share of tracks alive n frames after they start), and ``summary.json``.
 
 With ground truth (depth and poses, as the generated scenes have), each track's **drift**: the distance in pixels
 between its point in frame f and the true reprojection into frame f of its first point (through the first frame's
@@ -110,27 +110,31 @@ def _write_csv(path: Path, tracks: Sequence[Track], frame_ids: Sequence[int]) ->
                                  "" if not np.isfinite(drift) else f"{drift:.3f}"])
 
 
-def _write_gif(path: Path, images: Sequence[np.ndarray], tracks: Sequence[Track], fps: float, tail: int = 8) -> None:
-    """The frames with each live track's last ``tail`` positions as a line and its point as a dot, colour by
-    track (PIL: no video codec needed)."""
+def _write_gif(path: Path, images: Sequence[np.ndarray], tracks: Sequence[Track], fps: float, tail: int = 8,
+               min_length: int = 3) -> None:
+    """The frames, enlarged to about 512 px, with each live track of at least ``min_length`` frames drawn as its
+    last ``tail`` positions and its point, a colour per track (PIL: no video codec needed)."""
     from PIL import Image, ImageDraw
 
     palette = (np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],
                          [145, 30, 180], [70, 240, 240], [240, 50, 230]]))
+    h, w = images[0].shape[:2]
+    scale = max(1, 512 // max(h, w))
     frames = []
     for f, image in enumerate(images):
-        canvas = Image.fromarray(image).convert("RGB")
+        canvas = Image.fromarray(image).convert("RGB").resize((w * scale, h * scale), Image.NEAREST)
         draw = ImageDraw.Draw(canvas)
         for n, track in enumerate(tracks):
             age = f - track.start
-            if not 0 <= age < track.length or track.length < 2:
+            if not 0 <= age < track.length or track.length < min_length:
                 continue
             colour = tuple(int(c) for c in palette[n % len(palette)])
-            path_points = [tuple(p) for p in track.points[max(0, age - tail): age + 1]]
+            path_points = [tuple((p + 0.5) * scale) for p in track.points[max(0, age - tail): age + 1]]
             if len(path_points) > 1:
-                draw.line(path_points, fill=colour, width=1)
-            x, y = track.points[age]
-            draw.ellipse([x - 1.5, y - 1.5, x + 1.5, y + 1.5], fill=colour)
+                draw.line(path_points, fill=colour, width=max(1, scale // 2))
+            x, y = path_points[-1]
+            r = max(1.5, scale * 0.6)
+            draw.ellipse([x - r, y - r, x + r, y + r], fill=colour)
         frames.append(canvas)
     frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
 
