@@ -30,6 +30,9 @@ def test_sift_benchmark_writes_tables_and_reuses_its_cache(tiny_data: dict, tmp_
     # MMA falls near 0; the values grow with the threshold
     assert overall["planar/mma@3"] > 0.7 and overall["planar/mha@3"] > 0.6 and overall["planar/rep@3"] > 0.3
     assert overall["planar/mma@1"] <= overall["planar/mma@3"] <= overall["planar/mma@5"]
+    # the one match-figure builder drew a planar and a real pair per scene
+    assert list((tmp_path / "sift" / "figures").glob("planar_*.png")) and list(
+        (tmp_path / "sift" / "figures").glob("real_*.png"))
     for name in ("planar.csv", "pose.csv", "summary.json", "scene_summary.csv", "figures/pose_success.png"):
         assert (tmp_path / "sift" / name).stat().st_size > 0, name
     assert set(json.loads((tmp_path / "sift" / "summary.json").read_text())["scenes"]) == set(results["scenes"])

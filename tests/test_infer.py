@@ -26,6 +26,10 @@ def test_infer_writes_a_figure_with_drawn_matches(tiny_data: dict, tmp_path: Pat
     assert coloured.sum() > 50
     if pair == "planar":  # SIFT on an exact warp without photometric change: nearly every match is right
         assert numbers["mma"] > 0.8
+        # the scoring core's row of the pair (as validation and evaluate): its MMA@3 is the figure's
+        assert numbers["mma@3"] == pytest.approx(numbers["mma"]) and 0 < numbers["rep@3"] <= 1
+    else:
+        assert 0 <= numbers["error_deg"] <= 180
 
 
 def test_infer_rejects_an_index_outside_the_scene(tiny_data: dict, tmp_path: Path) -> None:

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -417,3 +418,14 @@ def test_evaluate_refuses_a_zero_step(capsys: pytest.CaptureFixture) -> None:
     with pytest.raises(SystemExit):
         evaluate_main(["--detector", "sift", "--data", ".", "--step", "0"])
     assert "--step: must be >= 1, got 0" in capsys.readouterr().err
+
+
+def test_training_figures_draw_the_planar_and_the_real_pair(batch: dict) -> None:
+    from hykey_lit.training.figures import training_figures
+
+    module = small_module()
+    with torch.no_grad():
+        figures = training_figures(module.network.eval(), batch, 32)
+    assert set(figures) == {"matches_planar", "scores", "matches_real"}
+    for image in figures.values():
+        assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3 and image.shape[0] > 10

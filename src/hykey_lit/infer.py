@@ -21,9 +21,10 @@ import torch
 from .config_checks import ConfigError, positive_int
 from .data import PairDataset, open_scene
 from .evaluation import make_detector
-from .geometry import fundamental_from_pose, sampson_distance, warp_points
+from .metrics import PlanarMetrics, PoseMetrics
+from .metrics.scoring import PairScores
 from .training import CheckpointError
-from .viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
+from .viz import match_figure, pseudo_rgb
 
 
 def infer_pair(detector: Any, scene_dir: str | Path, index: int, pair: str = "planar", step: int = 25,
@@ -42,29 +43,36 @@ def infer_pair(detector: Any, scene_dir: str | Path, index: int, pair: str = "pl
     other = sample["image2"] if real else sample["image1"]
     p0, p1 = detector.detect([sample["image0"], other])
     m = detector.match(p0["descriptors"], p1["descriptors"])
-    a, b = p0["keypoints"][m[:, 0]], p1["keypoints"][m[:, 1]]
     name = getattr(detector, "name", "detector")
-    counts = f"{len(p0['keypoints'])}/{len(p1['keypoints'])} keypoints, {len(m)} matches"
-    if real:
-        f = fundamental_from_pose(*(sample[k].double() for k in ("K0", "K2", "R_02", "t_02")))
-        errors = sampson_distance(torch.from_numpy(a)[None], torch.from_numpy(b)[None], f[None])[0].numpy() \
-            if len(m) else np.zeros(0)
-        median = float(np.median(errors)) if len(m) else float("nan")
-        title = f"{name}: {counts}, median Sampson {median:.2f} px (real motion, frames {sample['frame0']}" \
-                f"-{sample['frame2']})"
-        lines = (np.concatenate([a[:5], np.ones((min(5, len(a)), 1))], 1) @ f.numpy().T) if len(a) else None
-        colours, numbers = error_colours(errors, 2 * threshold), {"median_sampson_px": median}
-    else:
-        warped = warp_points(torch.from_numpy(a)[None], sample["H_01"].double()[None])[0].numpy() if len(m) else a
-        errors = np.linalg.norm(warped - b, axis=1) if len(m) else np.zeros(0)
-        mma = float((errors <= threshold).mean()) if len(m) else 0.0
-        title = f"{name}: {counts}, MMA@{threshold:g}px = {100 * mma:.1f}%"
-        lines, colours, numbers = None, correctness_colours(errors, threshold), {"mma": mma}
-    plot_matches(pseudo_rgb(sample["image0"]), pseudo_rgb(other), a, b, colours, title=title, path=str(out),
-                 keypoints0=p0["keypoints"], keypoints1=p1["keypoints"], lines1=lines)
+    geometry = {"pose": tuple(sample[k].double().numpy() for k in ("K0", "K2", "R_02", "t_02"))} if real else \
+        {"homography": sample["H_01"].double().numpy()}
+    detail = f"(real motion, frames {sample['frame0']}-{sample['frame2']})" if real else ""
+    _, numbers = match_figure(pseudo_rgb(sample["image0"]), pseudo_rgb(other), p0["keypoints"], p1["keypoints"], m,
+                              threshold=threshold, name=name, detail=detail, path=str(out), show_keypoints=True,
+                              **geometry)
+    title = numbers.pop("title")
+    numbers.update(_pair_row(p0, p1, m, sample, real))
     print(title)
+    print(", ".join(f"{k} {v:.3f}" for k, v in numbers.items() if k not in ("mma", "median_sampson_px")))
     print(f"saved {out}")
     return {"keypoints0": len(p0["keypoints"]), "keypoints1": len(p1["keypoints"]), "matches": len(m), **numbers}
+
+
+def _pair_row(p0: dict[str, Any], p1: dict[str, Any], matches: np.ndarray, sample: dict[str, Any],
+              real: bool) -> dict[str, float]:
+    """The pair's row from the scoring core that validation, test and ``evaluate`` use (``metrics/scoring.py``):
+    Rep / MS / MMA / MHA at every threshold for a planar pair, the pose error for a real one."""
+    scores = PairScores()
+    if real:
+        scores.pose(p0["keypoints"], p1["keypoints"], matches, sample["K0"].double().numpy(),
+                    sample["K2"].double().numpy(), sample["R_02"].double().numpy(), sample["t_02"].double().numpy(),
+                    [PoseMetrics()])
+    else:
+        scores.planar(torch.from_numpy(p0["keypoints"]), torch.from_numpy(p1["keypoints"]), sample["H_01"],
+                      tuple(sample["image0"].shape[-2:]), [PlanarMetrics()], matches=torch.from_numpy(matches))
+    planar_rows, pose_rows = scores.resolve()
+    row = (pose_rows or planar_rows)[0]
+    return {k: float(v) for k, v in row.items() if k != "matches"}
 
 
 def check_image_path(out: str | Path) -> None:

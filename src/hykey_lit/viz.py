@@ -86,3 +86,45 @@ def error_colours(errors: np.ndarray, max_error: float) -> np.ndarray:
     """Green (0) to red (>= max_error), e.g. for Sampson errors of real pairs (N, 3)."""
     t = np.clip(np.asarray(errors, dtype=np.float64) / max_error, 0, 1)[:, None]
     return (1 - t) * np.array([[0.1, 0.9, 0.1]]) + t * np.array([[0.95, 0.1, 0.1]])
+
+
+def match_figure(image0: np.ndarray, image1: np.ndarray, keypoints0: np.ndarray, keypoints1: np.ndarray,
+                 matches: np.ndarray, *, homography: np.ndarray | None = None,
+                 pose: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None, threshold: float = 3.0,
+                 name: str = "", detail: str = "", path: str | None = None, show_keypoints: bool = False
+                 ) -> tuple[np.ndarray, dict[str, float]]:
+    """The one match figure of training, ``evaluate`` and ``infer``: the matches (M, 2) of two views, green
+    within ``threshold`` px of the truth and red beyond. With ``homography`` (H_01: a planar pair) the error is
+    the distance to the warped point and the title gives MMA; with ``pose`` (K0, K1, R_01, t_01: a real pair) it
+    is the Sampson distance (coloured up to 2 x ``threshold``), five epipolar lines are drawn, and the title gives
+    the median. Returns the image and its numbers (``mma`` or ``median_sampson_px``)."""
+    import torch
+
+    from .geometry import fundamental_from_pose, sampson_distance, warp_points
+
+    kp0, kp1 = np.asarray(keypoints0, np.float64), np.asarray(keypoints1, np.float64)
+    m = np.asarray(matches, dtype=np.int64).reshape(-1, 2)
+    a, b = kp0[m[:, 0]], kp1[m[:, 1]]
+    counts = f"{len(kp0)}/{len(kp1)} keypoints, {len(m)} matches"
+    lines = None
+    if homography is not None:
+        warped = warp_points(torch.from_numpy(a)[None], torch.as_tensor(homography, dtype=torch.float64)[None])[0]
+        errors = np.linalg.norm(warped.numpy() - b, axis=1) if len(m) else np.zeros(0)
+        numbers = {"mma": float((errors <= threshold).mean()) if len(m) else 0.0}
+        colours = correctness_colours(errors, threshold)
+        summary = f"MMA@{threshold:g}px {100 * numbers['mma']:.1f}%"
+    elif pose is not None:
+        f = fundamental_from_pose(*(torch.as_tensor(v, dtype=torch.float64) for v in pose))
+        errors = sampson_distance(torch.from_numpy(a)[None], torch.from_numpy(b)[None], f[None])[0].numpy() \
+            if len(m) else np.zeros(0)
+        numbers = {"median_sampson_px": float(np.median(errors)) if len(m) else float("nan")}
+        colours = error_colours(errors, 2 * threshold)
+        summary = f"median Sampson {numbers['median_sampson_px']:.2f} px"
+        lines = (np.concatenate([a[:5], np.ones((min(5, len(a)), 1))], 1) @ f.numpy().T) if len(a) else None
+    else:
+        raise ValueError("match_figure needs the pair's homography or its pose")
+    title = f"{name + ': ' if name else ''}{counts}, {summary}{' ' + detail if detail else ''}"
+    image = plot_matches(image0, image1, a, b, colours, title=title, path=path,
+                         keypoints0=kp0 if show_keypoints else None, keypoints1=kp1 if show_keypoints else None,
+                         lines1=lines)
+    return image, {**numbers, "title": title}  # type: ignore[dict-item]

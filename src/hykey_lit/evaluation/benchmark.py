@@ -17,12 +17,11 @@ import torch
 from ..data import HyKeyDataModule, SceneError, discover_scenes, open_scene
 from ..data.pairs.samplers import evenly_spaced
 from ..estimators import RelativePoseEstimator
-from ..geometry import fundamental_from_pose, sampson_distance, warp_points
 from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics
 from ..metrics.pose import FAILURE_DEG
 from ..metrics.scoring import PairScores
 from ..progress import progress_bar
-from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
+from ..viz import match_figure, pseudo_rgb
 from .correspondence import exact_match_precision_recall
 
 CACHE_VERSION = 3  # 2: keyed on the data's files too; 3: their content and the band stats file's
@@ -269,24 +268,15 @@ def _figures(detector: Any, config: EvalConfig, records: list[dict[str, Any]], p
                      and ds.scenes[s].frame_ids[f] == rec["frame0"])
         sample = ds[(index, 0)]
         p0, p1 = rec["pred"][0], rec["pred"][1]
-        m = detector.match(p0["descriptors"], p1["descriptors"])
-        a, b = p0["keypoints"][m[:, 0]], p1["keypoints"][m[:, 1]]
-        err = (warp_points(torch.from_numpy(a)[None], torch.from_numpy(rec["H_01"])[None])[0].numpy() - b)
-        err = np.linalg.norm(err, axis=1) if len(a) else np.zeros(0)
-        mma = 100 * float((err <= 3).mean()) if len(m) else 0.0
-        plot_matches(pseudo_rgb(sample["image0"]), pseudo_rgb(sample["image1"]), a, b, correctness_colours(err, 3),
-                     title=f"{detector.name} planar: {len(m)} matches, MMA@3 {mma:.1f}%",
-                     path=str(folder / f"planar_{rec['scene']}.png"))
+        match_figure(pseudo_rgb(sample["image0"]), pseudo_rgb(sample["image1"]), p0["keypoints"], p1["keypoints"],
+                     detector.match(p0["descriptors"], p1["descriptors"]), homography=rec["H_01"],
+                     name=f"{detector.name} planar", path=str(folder / f"planar_{rec['scene']}.png"))
         if "frame2" in rec:
             p2 = rec["pred"][2]
-            m = detector.match(p0["descriptors"], p2["descriptors"])
-            a, c = p0["keypoints"][m[:, 0]], p2["keypoints"][m[:, 1]]
-            f = fundamental_from_pose(*(torch.from_numpy(rec[k]) for k in ("K0", "K2", "R_02", "t_02")))
-            s = sampson_distance(torch.from_numpy(a)[None], torch.from_numpy(c)[None], f[None])[0].numpy() \
-                if len(m) else np.zeros(0)
-            plot_matches(pseudo_rgb(sample["image0"]), pseudo_rgb(sample["image2"]), a, c, error_colours(s, 5.0),
-                         title=f"{detector.name} real pair: {len(m)} matches, median Sampson "
-                               f"{np.median(s) if len(s) else 0:.2f} px", path=str(folder / f"real_{rec['scene']}.png"))
+            match_figure(pseudo_rgb(sample["image0"]), pseudo_rgb(sample["image2"]), p0["keypoints"],
+                         p2["keypoints"], detector.match(p0["descriptors"], p2["descriptors"]),
+                         pose=(rec["K0"], rec["K2"], rec["R_02"], rec["t_02"]), threshold=2.5,
+                         name=f"{detector.name} real pair", path=str(folder / f"real_{rec['scene']}.png"))
     if pose_rows:
         errors = np.sort([r["error_deg"] for r in pose_rows])
         taus = np.linspace(0, 45, 91)

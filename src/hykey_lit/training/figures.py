@@ -9,8 +9,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..geometry import fundamental_from_pose, match_mnn, sampson_distance, warp_points
-from ..viz import correctness_colours, error_colours, plot_matches, pseudo_rgb
+from ..geometry import match_mnn
+from ..viz import match_figure, pseudo_rgb
 
 
 def _score_image(scores: torch.Tensor) -> np.ndarray:
@@ -31,24 +31,16 @@ def training_figures(network: nn.Module, batch: dict[str, Any], top_k: int) -> d
     found = network.extract(outputs, top_k)
     figures: dict[str, np.ndarray] = {}
     f0, f1 = found[0], found[1]
-    m = match_mnn(f0["descriptors"], f1["descriptors"])
-    p0, p1 = f0["keypoints"][m[:, 0]].double().cpu(), f1["keypoints"][m[:, 1]].double().cpu()
-    err = (warp_points(p0[None], batch["H_01"][:1].double().cpu())[0] - p1).norm(dim=1).numpy()
-    figures["matches_planar"] = plot_matches(
-        pseudo_rgb(images[0][0]), pseudo_rgb(images[1][0]), p0.numpy(), p1.numpy(), correctness_colours(err, 3.0),
-        title=f"planar: {len(m)} matches, MMA@3 {100 * float((err <= 3).mean()) if len(m) else 0:.1f}%")
+    figures["matches_planar"], _ = match_figure(
+        pseudo_rgb(images[0][0]), pseudo_rgb(images[1][0]), f0["keypoints"].double().cpu().numpy(),
+        f1["keypoints"].double().cpu().numpy(), match_mnn(f0["descriptors"], f1["descriptors"]).cpu().numpy(),
+        homography=batch["H_01"][0].double().cpu().numpy(), name="planar")
     figures["scores"] = np.concatenate([_score_image(outputs["scores"][0]), _score_image(outputs["scores"][1])], 1)
     if has_real:
         g0, g2 = found[2], found[3]
-        m = match_mnn(g0["descriptors"], g2["descriptors"])
-        q0, q2 = g0["keypoints"][m[:, 0]].double().cpu(), g2["keypoints"][m[:, 1]].double().cpu()
-        f = fundamental_from_pose(batch["K0"][0].double().cpu(), batch["K2"][0].double().cpu(),
-                                  batch["R_02"][0].double().cpu(), batch["t_02"][0].double().cpu())
-        sampson = sampson_distance(q0[None], q2[None], f[None])[0].numpy() if len(m) else \
-            np.zeros(0)
-        lines = (torch.cat([q0[:5], torch.ones(min(5, len(q0)), 1, dtype=q0.dtype)], 1) @ f.T).numpy()
-        figures["matches_real"] = plot_matches(
-            pseudo_rgb(images[2][0]), pseudo_rgb(images[3][0]), q0.numpy(), q2.numpy(), error_colours(sampson, 5.0),
-            title=f"real pair: {len(m)} matches, median Sampson {np.median(sampson) if len(m) else 0:.2f} px",
-            lines1=lines)
+        pose = tuple(batch[k][0].double().cpu().numpy() for k in ("K0", "K2", "R_02", "t_02"))
+        figures["matches_real"], _ = match_figure(
+            pseudo_rgb(images[2][0]), pseudo_rgb(images[3][0]), g0["keypoints"].double().cpu().numpy(),
+            g2["keypoints"].double().cpu().numpy(), match_mnn(g0["descriptors"], g2["descriptors"]).cpu().numpy(),
+            pose=pose, threshold=2.5, name="real pair")
     return figures
