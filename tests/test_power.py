@@ -6,9 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import optuna
 import pytest
-from optuna.distributions import CategoricalDistribution
 
 from hykey_lit.sweep.power import Components, detectable, pairs_needed, replicates_needed, variance_components
 
@@ -66,27 +64,10 @@ def test_pairs_or_seeds_first_when_one_term_alone_is_too_large() -> None:
 def test_sweep_plan_prints_the_replicates_of_each_comparison(tmp_path: Path, tiny_data: dict,
                                                              capsys: pytest.CaptureFixture) -> None:
     from hykey_lit.sweep.__main__ import main as sweep_main
-    from hykey_lit.sweep.spec import load_spec
-    from hykey_lit.sweep.study import open_study
-    from hykey_lit.sweep.trial_config import trial_config
-    from test_sweep import _pairs_file, write_sweep
+    from test_sweep import per_pair_study
 
-    grid = [{"name": n, "set": {"model.lr": lr}} for n, lr in (("A", 1e-3), ("B", 2e-3))]
-    path = write_sweep(tmp_path, tiny_data, grid=grid, replicates=3, report={"compare_to": "A", "metrics": ["MMA AUC"]})
-    spec = load_spec(path)
-    study = open_study(spec)
-    rng = np.random.default_rng(0)
-    pair = rng.uniform(0.3, 0.7, 200)
-    names = [c.name for c in spec.cells]
-    for cell in spec.cells:
-        shift = 0.02 if cell.group == "B" else 0.0
-        mma = np.clip(pair + shift + rng.normal(0, 0.05, 200) + rng.normal(0, 0.01), 0, 1)
-        folder = tmp_path / "runs" / cell.name
-        _pairs_file(folder, mma, rng.uniform(0, 30, 40))
-        study.add_trial(optuna.trial.create_trial(
-            params={"cell": cell.name}, distributions={"cell": CategoricalDistribution(names)}, value=0.5,
-            user_attrs={"config": trial_config(spec, "tiny", cell.overrides), "run_dir": str(folder),
-                        "test": {"test/planar/mma_auc": mma.mean()}}))
+    spec, _ = per_pair_study(tmp_path, tiny_data, {"A": 0.0, "B": 0.02}, replicates=3, pairs=200, seed_sd=0.01)
+    path = spec.path
     assert sweep_main(["plan", str(path), "--detect", "1", "--metric", "MMA AUC"]) == 0
     out = capsys.readouterr().out
     row = next(line for line in out.splitlines() if line.startswith("| B |"))

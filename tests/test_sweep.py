@@ -496,25 +496,33 @@ def _pairs_file(folder: Path, mma: np.ndarray, errors: np.ndarray) -> None:
         writer.writerows(rows)
 
 
-def test_report_bolds_only_a_lead_whose_paired_interval_excludes_zero(tmp_path: Path, tiny_data: dict) -> None:
-    """Per-pair files with known answers: C is truly better than A and B (0.15 on every pair), A and B are the
-    same distribution: C is bold, nothing is underlined (A vs B is a tie), and A - B's interval holds zero."""
-    grid = [{"name": n, "set": {"model.lr": lr}} for n, lr in (("A", 1e-3), ("B", 2e-3), ("C", 3e-3))]
-    path = write_sweep(tmp_path, tiny_data, grid=grid, replicates=2, report={"compare_to": "A", "metrics": ["MMA AUC"]})
+def per_pair_study(tmp_path: Path, tiny_data: dict, shifts: dict[str, float], replicates: int, pairs: int,
+                   seed_sd: float = 0.0):  # noqa: ANN201 - (spec, study)
+    """A grid study of cells A, B, ... compared to A, each replicate a finished trial with a per-pair file: MMA of
+    a shared pair effect plus the cell's shift, a seed effect (``seed_sd``) and per-pair noise (sd 0.05)."""
+    grid = [{"name": n, "set": {"model.lr": 1e-3 * (i + 1)}} for i, n in enumerate(shifts)]
+    path = write_sweep(tmp_path, tiny_data, grid=grid, replicates=replicates,
+                       report={"compare_to": next(iter(shifts)), "metrics": ["MMA AUC"]})
     spec = load_spec(path)
     study = open_study(spec)
     rng = np.random.default_rng(0)
-    pair = rng.uniform(0.3, 0.7, 80)
+    pair = rng.uniform(0.3, 0.7, pairs)
     names = [c.name for c in spec.cells]
     for cell in spec.cells:
-        shift = 0.15 if cell.group == "C" else 0.0
-        mma = np.clip(pair + shift + rng.normal(0, 0.05, 80), 0, 1)
+        mma = np.clip(pair + shifts[cell.group] + rng.normal(0, 0.05, pairs) + rng.normal(0, seed_sd), 0, 1)
         folder = tmp_path / "runs" / cell.name
         _pairs_file(folder, mma, rng.uniform(0, 30, 40))
-        config = trial_config(spec, "tiny", cell.overrides)
         study.add_trial(optuna.trial.create_trial(
             params={"cell": cell.name}, distributions={"cell": CategoricalDistribution(names)}, value=0.5,
-            user_attrs={"config": config, "run_dir": str(folder), "test": {"test/planar/mma_auc": mma.mean()}}))
+            user_attrs={"config": trial_config(spec, "tiny", cell.overrides), "run_dir": str(folder),
+                        "test": {"test/planar/mma_auc": mma.mean()}}))
+    return spec, study
+
+
+def test_report_bolds_only_a_lead_whose_paired_interval_excludes_zero(tmp_path: Path, tiny_data: dict) -> None:
+    """Per-pair files with known answers: C is truly better than A and B (0.15 on every pair), A and B are the
+    same distribution: C is bold, nothing is underlined (A vs B is a tie), and A - B's interval holds zero."""
+    spec, study = per_pair_study(tmp_path, tiny_data, {"A": 0.0, "B": 0.0, "C": 0.15}, replicates=2, pairs=80)
     rows = table_rows(spec, study)
     by_name = {r.name: r for r in rows}
     assert [r.name for r in rows] == ["A", "B", "C"]
