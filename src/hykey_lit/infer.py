@@ -47,10 +47,9 @@ def infer_pair(detector: Any, scene_dir: str | Path, index: int, pair: str = "pl
     geometry = {"pose": tuple(sample[k].double().numpy() for k in ("K0", "K2", "R_02", "t_02"))} if real else \
         {"homography": sample["H_01"].double().numpy()}
     detail = f"(real motion, frames {sample['frame0']}-{sample['frame2']})" if real else ""
-    _, numbers = match_figure(pseudo_rgb(sample["image0"]), pseudo_rgb(other), p0["keypoints"], p1["keypoints"], m,
-                              threshold=threshold, name=name, detail=detail, path=str(out), show_keypoints=True,
-                              **geometry)
-    title = numbers.pop("title")
+    _, title, numbers = match_figure(pseudo_rgb(sample["image0"]), pseudo_rgb(other), p0["keypoints"],
+                                     p1["keypoints"], m, threshold=threshold, name=name, detail=detail, path=str(out),
+                                     show_keypoints=True, **geometry)
     numbers.update(_pair_row(p0, p1, m, sample, real))
     print(title)
     print(", ".join(f"{k} {v:.3f}" for k, v in numbers.items() if k not in ("mma", "median_sampson_px")))

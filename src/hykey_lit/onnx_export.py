@@ -21,6 +21,7 @@ from torch import Tensor, nn
 
 from .models.base import DenseKeypointNet
 from .models.dkd import detect_keypoints, sample_descriptors
+from .models.masking import CUBE_BANDS, intensity_mask
 
 OPSET = 18
 OUTPUTS = ("scores", "descriptors", "keypoints", "keypoint_scores", "keypoint_descriptors", "keypoint_valid")
@@ -35,8 +36,8 @@ class ExportableDetector(nn.Module):
 
     def forward(self, cube: Tensor) -> tuple[Tensor, ...]:
         net = self.network
-        from .models.masking import CUBE_BANDS, intensity_mask
-
+        # as ``DenseKeypointNet.pad_and_mask``, but padded unconditionally: its ``if pad_h or pad_w`` would freeze
+        # the traced size's answer into the graph
         valid = intensity_mask(cube[:, :CUBE_BANDS], net.mask_min, net.mask_max)
         x = net.view(cube) if net.view is not None else cube
         h, w = x.shape[-2:]

@@ -20,12 +20,13 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from .config_checks import ConfigError, positive_int
 from .geometry.camera import project_with_depth
@@ -78,7 +79,7 @@ def survival(tracks: Sequence[Track], ages: Sequence[int], frames: int) -> dict[
 
 
 def add_drift(tracks: Sequence[Track], depth: Sequence[np.ndarray], k: np.ndarray,
-              relative: Any) -> None:
+              relative: Callable[[int, int], tuple[np.ndarray, np.ndarray]]) -> None:
     """Each track's drift per frame: |point_f - reprojection of its first point into f| (NaN where the first
     point has no depth). ``relative(a, b)`` gives (R, t) from frame a's camera to frame b's."""
     for track in tracks:
@@ -185,10 +186,8 @@ def track_scene(detector: Any, scene_dir: str | Path, out: str | Path, frames: i
     rgb = getattr(detector, "modality", "hsi") == "rgb"
     for i in progress_bar(indices, desc=f"track {scene.name}", unit="frame", disable=not progress):
         cube = scene.cube(i)
-        view = scene.rgb(i) if rgb else (np.concatenate([cube, scene.rgb(i)]) if stack else cube)
-        import torch
-
-        (found,) = detector.detect([torch.as_tensor(view)])
+        view = scene.rgb(i) if rgb else (torch.cat([cube, scene.rgb(i)]) if stack else cube)
+        (found,) = detector.detect([view])
         keypoints.append(found["keypoints"])
         descriptors.append(found["descriptors"])
         images.append(pseudo_rgb(cube))

@@ -92,12 +92,12 @@ def match_figure(image0: np.ndarray, image1: np.ndarray, keypoints0: np.ndarray,
                  matches: np.ndarray, *, homography: np.ndarray | None = None,
                  pose: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None, threshold: float = 3.0,
                  name: str = "", detail: str = "", path: str | None = None, show_keypoints: bool = False
-                 ) -> tuple[np.ndarray, dict[str, float]]:
+                 ) -> tuple[np.ndarray, str, dict[str, float]]:
     """The one match figure of training, ``evaluate`` and ``infer``: the matches (M, 2) of two views, green
     within ``threshold`` px of the truth and red beyond. With ``homography`` (H_01: a planar pair) the error is
     the distance to the warped point and the title gives MMA; with ``pose`` (K0, K1, R_01, t_01: a real pair) it
     is the Sampson distance (coloured up to 2 x ``threshold``), five epipolar lines are drawn, and the title gives
-    the median. Returns the image and its numbers (``mma`` or ``median_sampson_px``)."""
+    the median. Returns the image, its title and its numbers (``mma`` or ``median_sampson_px``)."""
     import torch
 
     from .geometry import fundamental_from_pose, sampson_distance, warp_points
@@ -127,4 +127,4 @@ def match_figure(image0: np.ndarray, image1: np.ndarray, keypoints0: np.ndarray,
     image = plot_matches(image0, image1, a, b, colours, title=title, path=path,
                          keypoints0=kp0 if show_keypoints else None, keypoints1=kp1 if show_keypoints else None,
                          lines1=lines)
-    return image, {**numbers, "title": title}  # type: ignore[dict-item]
+    return image, title, numbers

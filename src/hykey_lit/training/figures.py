@@ -31,7 +31,7 @@ def training_figures(network: nn.Module, batch: dict[str, Any], top_k: int) -> d
     found = network.extract(outputs, top_k)
     figures: dict[str, np.ndarray] = {}
     f0, f1 = found[0], found[1]
-    figures["matches_planar"], _ = match_figure(
+    figures["matches_planar"], _, _ = match_figure(
         pseudo_rgb(images[0][0]), pseudo_rgb(images[1][0]), f0["keypoints"].double().cpu().numpy(),
         f1["keypoints"].double().cpu().numpy(), match_mnn(f0["descriptors"], f1["descriptors"]).cpu().numpy(),
         homography=batch["H_01"][0].double().cpu().numpy(), name="planar")
@@ -39,7 +39,7 @@ def training_figures(network: nn.Module, batch: dict[str, Any], top_k: int) -> d
     if has_real:
         g0, g2 = found[2], found[3]
         pose = tuple(batch[k][0].double().cpu().numpy() for k in ("K0", "K2", "R_02", "t_02"))
-        figures["matches_real"], _ = match_figure(
+        figures["matches_real"], _, _ = match_figure(
             pseudo_rgb(images[2][0]), pseudo_rgb(images[3][0]), g0["keypoints"].double().cpu().numpy(),
             g2["keypoints"].double().cpu().numpy(), match_mnn(g0["descriptors"], g2["descriptors"]).cpu().numpy(),
             pose=pose, threshold=2.5, name="real pair")
