@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -215,3 +216,31 @@ def test_compare_shows_intervals_and_marks_no_lead_between_identical_detectors(t
     table = (tmp_path / "eval" / "compare.md").read_text()
     assert table.count("±") >= 2 * 4  # every planar AUC of both rows has its interval
     assert "**" not in table and "<u>" not in table  # the same detector twice: every lead is a tie
+
+
+def test_a_group_of_seeds_is_one_row_with_intervals_over_seeds_and_pairs(tiny_data: dict, tmp_path: Path) -> None:
+    from hykey_lit.evaluation.compare import per_pair
+
+    root, out_dir = str(Path(tiny_data["robotic"]).parent), tmp_path / "eval"
+    # two "seeds" that differ (SIFT and ORB), against SIFT alone: the group's row is the mean of its runs
+    out = evaluate_main(["--compare", "pair=sift,orb", "sift", "--data", root, "--step", "3", "--top-k", "128",
+                         "--max-frames", "6", "--out", str(out_dir), "--no-figures"])
+    assert set(out) == {"pair.seed0", "pair.seed1", "sift"}
+    key = "planar/rep_auc"
+    runs = [per_pair(out_dir / name, key) for name in ("pair.seed0", "pair.seed1")]
+    alone = per_pair(out_dir / "sift", key)
+    shared = sorted(set(runs[0]) & set(runs[1]) & set(alone))
+    expected = np.mean([[r[k] for k in shared] for r in runs]) - np.mean([alone[k] for k in shared])
+    table = (out_dir / "compare.md").read_text()
+    mean = 50 * (out["pair.seed0"]["overall"][key] + out["pair.seed1"]["overall"][key])
+    assert f"| pair | {mean:.2f} ± " in table and "Seeds: pair 2" in table
+    difference = re.search(r"^\| pair − sift \| ([+-][\d.]+) \[([+-][\d.]+), ([+-][\d.]+)\]", table, flags=re.M)
+    assert difference is not None and float(difference[1]) == pytest.approx(expected, abs=0.006)
+    assert float(difference[2]) < float(difference[1]) < float(difference[3])
+
+
+@pytest.mark.parametrize("item, message", [("pair=", "a group is LABEL=CKPT,CKPT"),
+                                           ("=sift", "a group is LABEL=CKPT,CKPT")])
+def test_a_malformed_group_is_refused_in_one_line(item: str, message: str, tmp_path: Path) -> None:
+    with pytest.raises(SystemExit, match=message):
+        evaluate_main(["--compare", item, "sift", "--data", str(tmp_path), "--out", str(tmp_path / "e")])

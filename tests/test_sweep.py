@@ -21,7 +21,7 @@ from optuna.trial import TrialState
 from hykey_lit.sweep import SweepSpecError, enqueue_grid, load_spec, open_study
 from hykey_lit.sweep.__main__ import main as sweep_main
 from hykey_lit.sweep.report import latex_table, markdown_table, table_rows, write_report
-from hykey_lit.sweep.study import cell_of, trials_by_state
+from hykey_lit.sweep.study import cell_of, enqueue_start, trials_by_state
 from hykey_lit.sweep.trial_config import parse_sets, set_dotted, trial_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -85,6 +85,14 @@ def test_shipped_schedule_and_search_files_load() -> None:
     search = load_spec(REPO / "sweeps" / "loss_weights.yaml")
     assert not search.is_grid and search.pruner["type"] == "median"
     assert {p.key for p in search.params} >= {"model.lr", "model.weights.epi"}
+    recipe = load_spec(REPO / "sweeps" / "demo_recipe.yaml")
+    assert recipe.base == "demo" and recipe.trial_minutes == 10 and recipe.fixed["test"] is False
+    config = trial_config(recipe, None, {"model.network.init_args.channels": [16, 32, 64]})
+    assert config["trainer"]["max_time"] == "00:00:10:00" and config["test"] is False
+    claims = load_spec(REPO / "ablations" / "demo_claims.yaml")
+    assert [c.name for c in claims.cells if c.replicate == 0] == ["hykey", "hykey-noPE", "rgb", "alike-rgb",
+                                                                  "superpoint-rgb"]
+    assert claims.replicates == 3 and claims.compare_to == "hykey" and len(claims.report_metrics) == 7
 
 
 def test_shipped_spectral_input_ablation_builds_every_cell(tiny_data: dict) -> None:
@@ -277,6 +285,78 @@ def test_search_respects_its_budget_and_prunes(tmp_path: Path, tiny_data: dict) 
     assert lrs == {t.params["model.lr"] for t in study.trials if "config" in t.user_attrs}
 
 
+def test_a_time_budget_caps_every_trial_and_no_override_lifts_it(tmp_path: Path, tiny_data: dict) -> None:
+    path = write_sweep(tmp_path, tiny_data, name="timed", search={"model.lr": {"type": "float", "low": 1e-4,
+                                                                               "high": 1e-3}},
+                       budget={"trials": 2, "trial_minutes": 12.5}, sampler={"n_startup_trials": 2})
+    spec = load_spec(path)
+    assert spec.trial_minutes == 12.5 and spec.sampler_startup_trials == 2
+    config = trial_config(spec, None, {"trainer.max_time": "00:05:00:00"}, {"trainer.max_time": None})
+    assert config["trainer"]["max_time"] == "00:00:12:30"  # Lightning's DD:HH:MM:SS
+    assert trial_config(load_spec(write_sweep(tmp_path, tiny_data)), None, {})["trainer"].get("max_time") is None
+
+
+def test_a_search_queues_its_start_once_and_checks_it(tmp_path: Path, tiny_data: dict) -> None:
+    search = {"model.lr": {"type": "float", "low": 1e-4, "high": 1e-2},
+              "model.network.init_args.channels": {"type": "categorical", "choices": [[4, 8, 16], [6, 12, 24]]}}
+    start = {"model.lr": 1e-3, "model.network.init_args.channels": [6, 12, 24]}
+    spec = load_spec(write_sweep(tmp_path, tiny_data, name="s", search=search, start_from=[start]))
+    study = open_study(spec)
+    assert enqueue_start(study, spec) == 1 and enqueue_start(study, spec) == 0  # a rerun queues nothing again
+    (queued,) = study.trials
+    assert queued.state == TrialState.WAITING
+    assert queued.system_attrs["fixed_params"] == {"model.lr": 1e-3, "model.network.init_args.channels": "[6, 12, 24]"}
+    for bad, message in (({"model.lr": 1e-3}, r"missing \['model.network.init_args.channels'\]"),
+                         ({**start, "model.lr": 1.0}, r"start_from\[0\].model.lr: 1.0 is not in \[0.0001, 0.01\]"),
+                         ({**start, "model.network.init_args.channels": [1, 2, 3]}, "is not one of")):
+        with pytest.raises(SweepSpecError, match=message):
+            load_spec(write_sweep(tmp_path, tiny_data, name="s", search=search, start_from=[bad]))
+
+
+@pytest.mark.slow
+def test_a_timed_search_stops_training_at_its_budget_and_decodes_list_choices(tmp_path: Path,
+                                                                               tiny_data: dict) -> None:
+    search = {"model.network.init_args.channels": {"type": "categorical", "choices": [[4, 8, 16], [6, 12, 24]]}}
+    path = write_sweep(tmp_path, tiny_data, name="timed", epochs=500, search=search,
+                       budget={"trials": 1, "trial_minutes": 0.1})
+    spec_raw = yaml.safe_load(path.read_text())
+    spec_raw["fixed"]["test"] = False
+    path.write_text(yaml.safe_dump(spec_raw))
+    assert sweep_main(["run", str(path)]) == 0
+    (trial,) = open_study(load_spec(path)).trials
+    assert trial.state == TrialState.COMPLETE
+    channels = trial.user_attrs["config"]["model"]["network"]["init_args"]["channels"]
+    assert channels in ([4, 8, 16], [6, 12, 24]) and isinstance(trial.params[next(iter(search))], str)
+    assert 1 <= trial.user_attrs["epochs"] < 500  # stopped by the 6 s budget, not by max_epochs
+    assert trial.user_attrs["fit_seconds"] < 60 and trial.user_attrs["test"] == {}
+
+
+def test_search_report_has_importances_and_score_against_time(tmp_path: Path, tiny_data: dict) -> None:
+    search = {"model.lr": {"type": "float", "low": 1e-4, "high": 1e-2, "log": True},
+              "model.top_k": {"type": "categorical", "choices": [100, 300]}}
+    spec = load_spec(write_sweep(tmp_path, tiny_data, name="s", search=search, budget={"trials": 8,
+                                                                                       "trial_minutes": 5}))
+    study = open_study(spec)
+    rng = np.random.default_rng(0)
+    distributions = {"model.lr": optuna.distributions.FloatDistribution(1e-4, 1e-2, log=True),
+                     "model.top_k": CategoricalDistribution([100, 300])}
+    for i in range(8):  # the score rises with the learning rate; top_k does nothing
+        lr, top_k = float(10 ** rng.uniform(-4, -2)), int(rng.choice([100, 300]))
+        study.add_trial(optuna.trial.create_trial(
+            params={"model.lr": lr, "model.top_k": top_k}, distributions=distributions, value=0.5 + 20 * lr,
+            user_attrs={"fit_seconds": 60.0 * (i + 1) / 2, "epochs": 4}))
+    paths = write_report(spec, study, tmp_path / "report", log_wandb=False)
+    importances = paths["importances"].read_text()
+    ranked = re.findall(r"^\| (\S+) \| ([\d.]+) \|$", importances, flags=re.M)
+    assert [name for name, _ in ranked] == ["model.lr", "model.top_k"] and float(ranked[0][1]) > 0.5
+    table = paths["markdown"].read_text()
+    assert "| val/score | epochs | fit min |" in table
+    best = max(study.trials, key=lambda t: t.value)
+    assert table.splitlines()[2].startswith(f"| trial {best.number} |")  # best first
+    assert f"| {best.value:.4f} | 4 | {best.user_attrs['fit_seconds'] / 60:.1f} |" in table
+    assert paths["plot"].stat().st_size > 10_000
+
+
 # -- report -------------------------------------------------------------------------------------------------
 def _fake_study(spec, metrics: dict[str, tuple[float, float, float]]) -> optuna.Study:  # noqa: ANN001
     study = open_study(spec)
@@ -394,6 +474,11 @@ def test_bad_cells_are_refused_before_any_trial_starts(tmp_path: Path, tiny_data
     ({"heartbeat": {"interval": "abc"}}, "heartbeat.interval: a whole number is expected, got 'abc'"),
     ({"max_retry": -1}, "max_retry >= 0"),
     ({"report": {"metrics": [{"label": "x"}]}}, "needs a label and a key"),
+    ({"budget": {"trials": 3, "trial_minutes": 0}}, "budget.trial_minutes must be > 0"),
+    ({"budget": {"trials": 3, "minutes": 5}}, r"budget: unknown keys \['minutes'\]"),
+    ({"sampler": {"n_startup_trials": 0}}, "sampler.n_startup_trials must be >= 1"),
+    ({"sampler": {"seed": 3}}, r"sampler: unknown keys \['seed'\]"),
+    ({"start_from": [{"model.lr": 1e-3}]}, r"start_from: only a search"),
 ])
 def test_sweep_file_errors_name_the_key(tmp_path: Path, tiny_data: dict, extra: dict, message: str) -> None:
     with pytest.raises(SweepSpecError, match=message):

@@ -3,12 +3,15 @@
     python -m hykey_lit.evaluate --detector runs/demo/checkpoints/last.ckpt --data DIR --split test
     python -m hykey_lit.evaluate --detector sift --data DIR
     python -m hykey_lit.evaluate --compare runs/demo/checkpoints/last.ckpt sift orb --data DIR
+    python -m hykey_lit.evaluate --compare hykey=SEED0.ckpt,SEED1.ckpt,SEED2.ckpt sift orb --data DIR
     python -m hykey_lit.evaluate --detector RELEASE/checkpoints/hykey --data RELEASE --protocol reference
 
 Synthetic-homography pairs (paper warp preset, no photometric change, deterministic) give Rep / MS / MMA /
 MHA at 1, 3, 5, 10, 20 px and their AUC; real pairs (frame step ``--step``) give relative pose mAA@5/10/20
 (USAC-MAGSAC essential matrix, failures count), and with ground-truth depth the exact-match precision and
-recall. Tables are printed per scene and overall and written with CSV, JSON and figures to ``--out``.
+recall. Tables are printed per scene and overall and written with CSV, JSON and figures to ``--out``. A
+``--compare`` item ``LABEL=CKPT,CKPT,...`` is one recipe trained with several seeds: one row, the mean of its
+runs, its intervals over seeds and pairs; the first row's paired differences against every other follow the table.
 Predictions are cached per (detector, config, dataset) under ``--out/cache`` and reused only when all
 three match; ``--overwrite`` recomputes them.
 """
@@ -43,7 +46,7 @@ def _value(metrics: dict[str, float], key: str) -> float | None:
 
 
 def format_table(rows: dict[str, dict[str, float]], markdown: bool = True,
-                 pairs: dict[str, dict[str, PerPair]] | None = None) -> str:
+                 pairs: dict[str, dict[str, list[PerPair]]] | None = None) -> str:
     """Rows of detectors in the layout of the paper's Tables 2 and 3; best bold, second underlined.
 
     With ``pairs`` (per detector and column, the per-pair values) each number gets ± the half-width of its 95%
@@ -79,11 +82,54 @@ def format_table(rows: dict[str, dict[str, float]], markdown: bool = True,
     return "\n".join(lines)
 
 
-def _leads(rows: dict[str, dict[str, float]], pairs: dict[str, dict[str, PerPair]], key: str
+def _leads(rows: dict[str, dict[str, float]], pairs: dict[str, dict[str, list[PerPair]]], key: str
            ) -> tuple[str | None, str | None]:
     """The best detector if its paired lead over the second excludes zero, and the second likewise."""
     ranked = sorted((n for n in rows if _value(rows[n], key) is not None), key=lambda n: -_value(rows[n], key))
     return significant_leads(ranked, lambda a, b: difference(pairs[a][key], pairs[b][key]))
+
+
+def detector_groups(items: list[str]) -> list[tuple[str | None, list[str]]]:
+    """``--compare`` items as (label, members): a detector alone (label None), or ``LABEL=CKPT,CKPT,...``, the
+    seeds of one recipe."""
+    groups: list[tuple[str | None, list[str]]] = []
+    for item in items:
+        label, sep, rest = item.partition("=")
+        if not sep or "/" in label:  # a path that holds '=' is a path
+            groups.append((None, [item]))
+            continue
+        members = [m for m in rest.split(",") if m]
+        if not label or not members:
+            raise SystemExit(f"error: --compare {item!r}: a group is LABEL=CKPT,CKPT,... (a label and at least one "
+                             "checkpoint)")
+        if any(label == other for other, _ in groups):
+            raise SystemExit(f"error: --compare {item!r}: the label {label!r} is given twice")
+        groups.append((label, members))
+    return groups
+
+
+def _mean_overall(runs: list[dict[str, float]]) -> dict[str, float]:
+    """A group's row: the mean over its runs of every metric all of them have."""
+    keys = set.intersection(*(set(r) for r in runs))
+    return {k: float(sum(r[k] for r in runs) / len(runs)) for k in sorted(keys)
+            if all(isinstance(r[k], (int, float)) for r in runs)}
+
+
+def differences_table(rows: dict[str, dict[str, float]], pairs: dict[str, dict[str, list[PerPair]]]) -> str:
+    """The first row's paired difference against every other row, per column: estimate [95% interval]; "tie"
+    where the interval holds zero."""
+    names = list(rows)
+    first = names[0]
+    header = ["", *[f"Δ{name}" for _, name in TABLE_COLUMNS]]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
+    for other in names[1:]:
+        cells = [f"{first} − {other}"]
+        for key, _ in TABLE_COLUMNS:
+            d = difference(pairs[first][key], pairs[other][key])
+            cells.append("–" if d is None else f"{d.estimate:+.2f} [{d.low:+.2f}, {d.high:+.2f}]"
+                         + ("" if d.excludes_zero() else " tie"))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -116,6 +162,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--overwrite", action="store_true", help="recompute cached predictions")
     parser.add_argument("--no-figures", action="store_true")
     args = parser.parse_args(argv)
+    groups = detector_groups(args.compare) if args.compare else [(None, [args.detector])]
     try:
         protocol = resolve_protocol(args.protocol, args.data, top_k=args.top_k, step=args.step)
     except SceneError as err:
@@ -130,31 +177,48 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
           f"{', whole counts' if protocol.whole_counts else ''}"
           f"{', bf16 on a GPU' if protocol.bf16_autocast else ''}; pose by {estimator.name} at "
           f"{estimator.threshold_px:g} px")
-    specs = args.compare or [args.detector]
     table: dict[str, dict[str, float]] = {}
     everything = {}
-    for spec in specs:
-        try:
-            detector = make_detector(spec, protocol.top_k, args.device)
-        except CheckpointError as err:
-            raise SystemExit(f"error: {err}") from None
-        if hasattr(detector, "bf16"):
-            detector.bf16 = protocol.bf16_autocast
-        name = detector.name if detector.name not in table else f"{detector.name}-{len(table)}"
-        try:
-            results = evaluate(detector, config, Path(args.out) / name, args.overwrite, not args.no_figures,
-                               estimator=estimator)
-        except SceneError as err:  # the data: one line naming the file
-            raise SystemExit(f"error: {err}") from None
-        table[name], everything[name] = results["overall"], results
-        print(f"\n{name}: per scene")
-        print(format_table({scene: m for scene, m in results["scenes"].items()}, markdown=False))
-        extra = {k: v for k, v in results["overall"].items() if k.startswith("exact/")}
-        if extra:
-            print("exact matches (ground-truth depth): " + ", ".join(f"{k} {v:.3f}" for k, v in extra.items()))
-    print("\noverall (± half-width of the 95% interval over the test pairs; bold/underline: paired lead excludes 0)")
-    pairs = {name: {key: per_pair(Path(args.out) / name, key) for key, _ in TABLE_COLUMNS} for name in table}
+    folders: dict[str, list[str]] = {}  # row -> the output folder of each of its runs
+    for label, members in groups:
+        runs = []
+        for k, spec in enumerate(members):
+            try:
+                detector = make_detector(spec, protocol.top_k, args.device)
+            except CheckpointError as err:
+                raise SystemExit(f"error: {err}") from None
+            if hasattr(detector, "bf16"):
+                detector.bf16 = protocol.bf16_autocast
+            if label is not None:
+                name = f"{label}.seed{k}"
+            else:
+                name = detector.name if detector.name not in table else f"{detector.name}-{len(table)}"
+            try:
+                results = evaluate(detector, config, Path(args.out) / name, args.overwrite, not args.no_figures,
+                                   estimator=estimator)
+            except SceneError as err:  # the data: one line naming the file
+                raise SystemExit(f"error: {err}") from None
+            everything[name] = results
+            runs.append((name, results))
+            print(f"\n{name}: per scene")
+            print(format_table({scene: m for scene, m in results["scenes"].items()}, markdown=False))
+            extra = {k: v for k, v in results["overall"].items() if k.startswith("exact/")}
+            if extra:
+                print("exact matches (ground-truth depth): " + ", ".join(f"{k} {v:.3f}" for k, v in extra.items()))
+        row = runs[0][0] if label is None else label
+        table[row] = runs[0][1]["overall"] if label is None else _mean_overall([r["overall"] for _, r in runs])
+        folders[row] = [name for name, _ in runs]
+    seeds = any(len(f) > 1 for f in folders.values())
+    print(f"\noverall (± half-width of the 95% interval over the test pairs{' and seeds' if seeds else ''}; "
+          "bold/underline: paired lead excludes 0)")
+    pairs = {row: {key: [per_pair(Path(args.out) / f, key) for f in runs] for key, _ in TABLE_COLUMNS}
+             for row, runs in folders.items()}
     text = format_table(table, pairs=pairs)
+    if seeds:
+        text += "\n\nSeeds: " + "; ".join(f"{row} {len(runs)}" for row, runs in folders.items() if len(runs) > 1)
+    if len(table) > 1:
+        text += "\n\nPaired differences (95% interval over the shared pairs and the seeds):\n\n" + \
+            differences_table(table, pairs)
     print(text)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

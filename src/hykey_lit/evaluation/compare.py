@@ -1,6 +1,7 @@
 """Intervals for ``evaluate --compare``: every detector was run on the same pairs, so the per-pair values of its
 ``planar.csv`` / ``pose.csv`` give a 95% bootstrap interval per metric and paired differences between detectors
-(``hykey_lit.metrics.intervals``; one run per detector, so only the pairs are resampled)."""
+(``hykey_lit.metrics.intervals``). A detector given as several checkpoints (the seeds of one recipe) is a
+(seeds, pairs) array: its seeds and the pairs are resampled; a single run resamples the pairs only."""
 
 from __future__ import annotations
 
@@ -33,13 +34,24 @@ def per_pair(out_dir: Path, key: str) -> PerPair:
     return {tuple(r[c] for c in ids): scale * value for r in rows if (value := pair_value(key, r)) is not None}
 
 
-def interval(values: PerPair) -> Interval | None:
-    return hierarchical_bootstrap(np.array(list(values.values()))) if values else None
+def _stacked(runs: list[PerPair], keys: list[tuple[str, ...]]) -> np.ndarray:
+    return np.array([[run[k] for k in keys] for run in runs])
 
 
-def difference(a: PerPair, b: PerPair) -> Interval | None:
-    """Paired on the pairs both detectors were evaluated on."""
-    keys = sorted(set(a) & set(b))
+def _shared(*groups: list[PerPair]) -> list[tuple[str, ...]]:
+    runs = [run for group in groups for run in group]
+    return sorted(set.intersection(*(set(run) for run in runs))) if runs else []
+
+
+def interval(runs: list[PerPair]) -> Interval | None:
+    """Over the seeds (the runs) and the pairs every run was evaluated on."""
+    keys = _shared(runs)
+    return hierarchical_bootstrap(_stacked(runs, keys)) if keys else None
+
+
+def difference(a: list[PerPair], b: list[PerPair]) -> Interval | None:
+    """Paired on the pairs both detectors (all their runs) were evaluated on."""
+    keys = _shared(a, b)
     if not keys:
         return None
-    return paired_difference(np.array([a[k] for k in keys]), np.array([b[k] for k in keys]))
+    return paired_difference(_stacked(a, keys), _stacked(b, keys))

@@ -21,7 +21,7 @@ from typing import Any
 
 from ..config_checks import ConfigError
 from .spec import SCALES, SweepSpec, SweepSpecError, load_spec
-from .study import enqueue_grid, open_study, read_study
+from .study import enqueue_grid, enqueue_start, open_study, read_study
 from .trial_config import parse_sets, trial_config
 
 
@@ -205,6 +205,8 @@ def _main(argv: list[str] | None = None) -> int:
     if spec.is_grid:
         queued = enqueue_grid(study, spec, retry_failed=args.retry_failed)
         print(f"[{study.study_name}] {len(spec.cells)} cells; queued now: {', '.join(queued) or 'none'}")
+    elif spec.start_from:
+        print(f"[{study.study_name}] start_from: {enqueue_start(study, spec)} trial(s) queued now")
     _prepare_data(spec, args)
     code = 0
     if args.workers <= 1:

@@ -8,7 +8,7 @@ metric column the best value is bold and the second underlined, as in the paper.
 from __future__ import annotations
 
 import datetime as dt
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -119,8 +119,36 @@ def table_rows(spec: SweepSpec, study: optuna.Study) -> list[Row]:
     for t in trials:
         columns = {p.key.split(".")[-1]: f"{t.params[p.key]:.3g}" if isinstance(t.params.get(p.key), float)
                    else str(t.params.get(p.key)) for p in spec.params}
+        columns[spec.metric] = f"{t.value:.4f}" if t.value is not None else "-"
+        columns["epochs"] = str(t.user_attrs.get("epochs", "-"))
+        columns["fit min"] = f"{_fit_minutes(t):.1f}"
         rows.append(Row(f"trial-{t.number}", f"trial {t.number}", columns, _metrics(spec, t), t))
     return rows
+
+
+def _fit_minutes(t: FrozenTrial) -> float:
+    """The trial's training (and test) time: its fit's own clock where recorded, else the trial's span."""
+    seconds = t.user_attrs.get("fit_seconds")
+    return (float(seconds) if seconds is not None else _duration(t)) / 60
+
+
+def importances_text(spec: SweepSpec, study: optuna.Study) -> str | None:
+    """Optuna's PED-ANOVA importances of the search's parameters for its metric (None before 3 finished trials):
+    how much each parameter's distribution in the best trials differs from that in all of them. (Optuna's fANOVA
+    needs scikit-learn, which nothing else here does.)"""
+    complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    if spec.is_grid or len(complete) < 3:
+        return None
+    # "the best trials" are the top 10% (PED-ANOVA's default), and at least three of them in a small search
+    quantile = min(0.5, max(0.1, 3 / len(complete)))
+    importances = optuna.importance.get_param_importances(
+        study, evaluator=optuna.importance.PedAnovaImportanceEvaluator(target_quantile=quantile))
+    best = max(1, round(quantile * len(complete)))
+    lines = [f"Parameter importances for {spec.metric} (Optuna's PED-ANOVA over {len(complete)} finished trials, "
+             f"normalised to sum to 1: how differently each parameter is spread in the best {best} trials):", "",
+             "| parameter | importance |", "|---|---|"]
+    lines += [f"| {key} | {value:.3f} |" for key, value in importances.items()]
+    return "\n".join(lines)
 
 
 def _ranks(rows: list[Row], label: str) -> tuple[float | None, float | None]:
@@ -138,6 +166,9 @@ def _significant_leads(rows: list[Row], metric: Any) -> tuple[Row | None, Row | 
 def _cells(rows: list[Row], spec: SweepSpec, bold: str, underline: str) -> tuple[list[str], list[list[str]]]:
     # Δ columns only where some pair of cells has per-pair results to difference (not a column of dashes)
     with_diff = spec.compare_to is not None and any(d is not None for r in rows for d in r.differences.values())
+    if not spec.is_grid:  # a search whose trials are not tested (selection on validation) has no test columns
+        spec = replace(spec, report_metrics=tuple(m for m in spec.report_metrics
+                                                  if any(r.metrics[m.label] is not None for r in rows)))
     header = (["", *rows[0].columns] if rows else [""]) + [m.label for m in spec.report_metrics]
     if with_diff:
         header += [f"Δ{m.label} vs {spec.compare_to}" for m in spec.report_metrics]
@@ -205,8 +236,8 @@ def latex_table(spec: SweepSpec, rows: list[Row]) -> str:
         return (s.replace("_", r"\_").replace("%", r"\%").replace("&", r"\&").replace("±", r"$\pm$")
                 .replace("Δ", r"$\Delta$"))
 
-    n_desc = len(header) - len(spec.report_metrics)
-    lines = [r"\begin{tabular}{" + "l" + "c" * (n_desc - 1) + "r" * len(spec.report_metrics) + "}", r"\toprule",
+    n_desc = 1 + (len(rows[0].columns) if rows else 0)  # the row label and its descriptive columns; then numbers
+    lines = [r"\begin{tabular}{" + "l" + "c" * (n_desc - 1) + "r" * (len(header) - n_desc) + "}", r"\toprule",
              " & ".join(esc(h) for h in header) + r" \\", r"\midrule"]
     for line in body:
         cells = [esc(c) if not c.startswith("\\") else c for c in line]
@@ -224,7 +255,9 @@ def plot(spec: SweepSpec, study: optuna.Study, rows: list[Row], path: Path) -> P
     import matplotlib.pyplot as plt
 
     schedule = spec.report_layout == "schedule"
-    fig, axes = plt.subplots(1, 2 if schedule else 1, figsize=(12 if schedule else 8, 4), squeeze=False)
+    search = not spec.is_grid
+    fig, axes = plt.subplots(1, 2 if schedule or search else 1, figsize=(12 if schedule or search else 8, 4),
+                             squeeze=False)
     ax = axes[0, 0]
     colours = ["tab:blue" if r.trial is not None else "lightgrey" for r in rows]
     first = spec.report_metrics[0].label
@@ -254,6 +287,20 @@ def plot(spec: SweepSpec, study: optuna.Study, rows: list[Row], path: Path) -> P
         ax2.set_xlabel("epochs before L_epi is switched on")
         ax2.set_ylabel(key)
         ax2.set_title("epipolar warm-up")
+        ax2.legend(fontsize=8)
+    if search:  # what the budget buys: the metric against each trial's training time, pruned trials at their stop
+        ax2 = axes[0, 1]
+        for state, colour in ((TrialState.COMPLETE, "tab:blue"), (TrialState.PRUNED, "tab:orange")):
+            pts = [(_fit_minutes(t), t.value if t.value is not None else max(t.intermediate_values.items())[1])
+                   for t in study.get_trials(deepcopy=False, states=(state,))
+                   if t.value is not None or t.intermediate_values]
+            if pts:
+                ax2.scatter([p[0] for p in pts], [p[1] for p in pts], color=colour, label=state.name.lower())
+        if spec.trial_minutes is not None:
+            ax2.axvline(spec.trial_minutes, linestyle="--", color="grey", label="budget per trial")
+        ax2.set_xlabel("minutes of the trial's fit")
+        ax2.set_ylabel(spec.metric)
+        ax2.set_title("score against time")
         ax2.legend(fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -300,6 +347,10 @@ def write_report(spec: SweepSpec, study: optuna.Study, out_dir: Path, log_wandb:
     paths = {"markdown": out_dir / "table.md", "latex": out_dir / "table.tex", "plot": out_dir / "plot.png"}
     paths["markdown"].write_text(markdown_table(spec, rows) + "\n")
     paths["latex"].write_text(latex_table(spec, rows) + "\n")
+    importances = importances_text(spec, study)
+    if importances is not None:
+        paths["importances"] = out_dir / "importances.md"
+        paths["importances"].write_text(importances + "\n")
     plot(spec, study, rows, paths["plot"])
     if log_wandb:
         _log_summary_run(spec, study, rows, out_dir, paths["plot"])

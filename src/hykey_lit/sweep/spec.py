@@ -87,11 +87,14 @@ class SweepSpec:
     storage: str
     runs_dir: str
     trials: int
+    trial_minutes: float | None = None  # a search's time budget per trial: training stops there (trainer.max_time)
     fixed: dict[str, Any] = field(default_factory=dict)
     scales: dict[str, dict[str, Any]] = field(default_factory=dict)
     cells: tuple[Cell, ...] = ()
     params: tuple[Param, ...] = ()
+    start_from: tuple[dict[str, Any], ...] = ()  # a search's first trials, queued as given (a known recipe)
     sampler_seed: int = 0
+    sampler_startup_trials: int = 10  # TPE's random trials before it models the space (Optuna's default)
     pruner: dict[str, Any] | None = None
     heartbeat_interval: int = 30
     grace_period: int = 90
@@ -167,8 +170,8 @@ def load_spec(path: str | Path) -> SweepSpec:
     if not isinstance(raw, dict):
         raise _fail(path, "a sweep file is a mapping (name, base, metric, grid or search, ...)")
     known = {"name", "kind", "base", "metric", "direction", "storage", "runs_dir", "budget", "fixed", "replicates",
-             "compare_to",
-             "scales", "grid", "search", "sampler_seed", "pruner", "heartbeat", "max_retry", "report"}
+             "compare_to", "scales", "grid", "search", "start_from", "sampler_seed", "sampler", "pruner", "heartbeat",
+             "max_retry", "report"}
     unknown = set(raw) - known
     if unknown:
         raise _fail(path, f"unknown keys {sorted(unknown)}; known: {sorted(known)}")
@@ -239,10 +242,19 @@ def load_spec(path: str | Path) -> SweepSpec:
                     raise _fail(path, f"search.{key}: needs low < high, got {low:g} and {high:g}")
                 params.append(Param(key, p["type"], low, high, bool(p.get("log", False))))
 
+    start_from = _start_from(path, raw.get("start_from"), params)
     budget = _mapping(path, "budget", raw.get("budget"))
     trials = _integer(path, "budget.trials", budget.get("trials", len(cells) if cells else 20))
     if trials < 1:
         raise _fail(path, "budget.trials must be >= 1")
+    unknown_budget = set(budget) - {"trials", "trial_minutes"}
+    if unknown_budget:
+        raise _fail(path, f"budget: unknown keys {sorted(unknown_budget)}; known: trials, trial_minutes")
+    trial_minutes = None
+    if budget.get("trial_minutes") is not None:
+        trial_minutes = _number(path, "budget.trial_minutes", budget["trial_minutes"])
+        if not trial_minutes > 0:
+            raise _fail(path, f"budget.trial_minutes must be > 0, got {trial_minutes:g}")
     heartbeat = _mapping(path, "heartbeat", raw.get("heartbeat"))
     interval = _integer(path, "heartbeat.interval", heartbeat.get("interval", 30))
     grace = _integer(path, "heartbeat.grace", heartbeat.get("grace", 90))
@@ -261,6 +273,13 @@ def load_spec(path: str | Path) -> SweepSpec:
     if layout not in REPORT_LAYOUTS:
         raise _fail(path, f"report.layout {layout!r}: one of {REPORT_LAYOUTS}")
     metrics = tuple(_report_metric(path, m) for m in report.get("metrics", [])) or DEFAULT_REPORT_METRICS
+    sampler = _mapping(path, "sampler", raw.get("sampler"))
+    if set(sampler) - {"n_startup_trials"}:
+        raise _fail(path, f"sampler: unknown keys {sorted(set(sampler) - {'n_startup_trials'})}; known: "
+                          "n_startup_trials (the seed is sampler_seed)")
+    startup = _integer(path, "sampler.n_startup_trials", sampler.get("n_startup_trials", 10))
+    if startup < 1:
+        raise _fail(path, f"sampler.n_startup_trials must be >= 1, got {startup}")
     pruner = raw.get("pruner")
     if pruner is not None and (not isinstance(pruner, dict) or pruner.get("type") not in ("median", "none")):
         raise _fail(path, "pruner: {type: median, n_startup_trials: N, n_warmup_steps: N} or {type: none}")
@@ -268,12 +287,39 @@ def load_spec(path: str | Path) -> SweepSpec:
         path=path, name=name, kind=str(raw.get("kind", "grid" if cells else "search")), base=base,
         metric=metric, direction=direction,
         storage=str(raw.get("storage", f"sqlite:///runs/sweeps/{name}.db")),
-        runs_dir=str(raw.get("runs_dir", "runs/sweeps")), trials=trials,
+        runs_dir=str(raw.get("runs_dir", "runs/sweeps")), trials=trials, trial_minutes=trial_minutes,
         fixed=_overrides(path, "fixed", raw.get("fixed")), scales=scales, cells=tuple(cells), params=tuple(params),
-        sampler_seed=int(raw.get("sampler_seed", 0)), pruner=pruner,
+        start_from=start_from,
+        sampler_seed=int(raw.get("sampler_seed", 0)), sampler_startup_trials=startup, pruner=pruner,
         heartbeat_interval=interval, grace_period=grace, max_retry=max_retry, report_layout=layout,
         report_metrics=metrics, replicates=1, compare_to=None if compare_to is None else str(compare_to),
     ).expanded(replicates, None)
+
+
+def _start_from(path: Path, value: Any, params: list[Param]) -> tuple[dict[str, Any], ...]:
+    """``start_from``: trials the search runs first, each a value for every searched key (inside its range)."""
+    if value is None:
+        return ()
+    if not params:
+        raise _fail(path, "start_from: only a search has trials to start from")
+    if not isinstance(value, list):
+        raise _fail(path, "start_from: a list of mappings, each a value for every key of 'search'")
+    out = []
+    for i, item in enumerate(value):
+        if not isinstance(item, dict) or set(item) != {p.key for p in params}:
+            missing = sorted({p.key for p in params} - set(item)) if isinstance(item, dict) else []
+            extra = sorted(set(item) - {p.key for p in params}) if isinstance(item, dict) else []
+            raise _fail(path, f"start_from[{i}]: give a value for every key of 'search' (missing {missing}, "
+                              f"not searched {extra})")
+        for p in params:
+            v = item[p.key]
+            inside = v in p.choices if p.kind == "categorical" else (
+                isinstance(v, (int, float)) and not isinstance(v, bool) and p.low <= v <= p.high)
+            if not inside:
+                where = f"one of {list(p.choices)}" if p.kind == "categorical" else f"in [{p.low:g}, {p.high:g}]"
+                raise _fail(path, f"start_from[{i}].{p.key}: {v!r} is not {where}")
+        out.append(dict(item))
+    return tuple(out)
 
 
 def _number(path: Path, key: str, value: Any) -> float:

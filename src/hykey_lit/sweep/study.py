@@ -8,6 +8,7 @@ from the run folder's ``last.ckpt``.
 
 from __future__ import annotations
 
+import json
 import warnings
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,7 @@ import sqlalchemy.exc
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
+from .sampler import TrialSeededTPESampler
 from .spec import SweepSpec, SweepSpecError, scale_label
 
 # heartbeats and their retry callback are marked experimental in Optuna; they are what multi-machine sweeps need
@@ -108,9 +110,9 @@ def open_study(spec: SweepSpec, scale: str | None = None, storage: str | None = 
     name = study_name(spec, scale)
     url = storage or spec.storage
     try:
+        sampler = TrialSeededTPESampler(spec.sampler_seed, n_startup_trials=spec.sampler_startup_trials)
         study = optuna.create_study(study_name=name, storage=make_storage(spec, storage), direction=spec.direction,
-                                    sampler=optuna.samplers.TPESampler(seed=spec.sampler_seed), pruner=_pruner(spec),
-                                    load_if_exists=True)
+                                    sampler=sampler, pruner=_pruner(spec), load_if_exists=True)
     except (optuna.exceptions.StorageInternalError, sqlalchemy.exc.SQLAlchemyError) as err:
         raise _storage_refusal(url, err, read_only=False) from err
     if "sweep_file" not in study.user_attrs:
@@ -124,6 +126,26 @@ def open_study(spec: SweepSpec, scale: str | None = None, storage: str | None = 
 def cell_of(trial: optuna.trial.FrozenTrial) -> str | None:
     params = trial.system_attrs.get("fixed_params") or trial.params
     return params.get("cell")
+
+
+def encode_params(spec: SweepSpec, values: dict[str, Any]) -> dict[str, Any]:
+    """Values of the search's keys as Optuna stores them: a list or mapping choice as its JSON (the worker's
+    suggestion decodes it)."""
+    out = {}
+    for p in spec.params:
+        v = values[p.key]
+        out[p.key] = json.dumps(v) if p.kind == "categorical" and isinstance(v, (list, dict)) else v
+    return out
+
+
+def enqueue_start(study: optuna.Study, spec: SweepSpec) -> int:
+    """Queue a search's ``start_from`` trials once (a rerun or a second worker queues nothing again)."""
+    queued = 0
+    for values in spec.start_from:
+        before = len(study.get_trials(deepcopy=False))
+        study.enqueue_trial(encode_params(spec, values), user_attrs={"start_from": True}, skip_if_exists=True)
+        queued += len(study.get_trials(deepcopy=False)) > before
+    return queued
 
 
 def enqueue_grid(study: optuna.Study, spec: SweepSpec, retry_failed: bool = False) -> list[str]:

@@ -75,4 +75,12 @@ def trial_config(spec: SweepSpec, scale: str | None, overrides: dict[str, Any],
     for layer in layers:
         for key, value in layer.items():
             set_dotted(config, key, value)
+    if spec.trial_minutes is not None:  # the budget is the file's: no override lifts it
+        set_dotted(config, "trainer.max_time", max_time(spec.trial_minutes))
     return config
+
+
+def max_time(minutes: float) -> str:
+    """Lightning's ``max_time`` (DD:HH:MM:SS) of a budget in minutes, to the second."""
+    seconds = max(1, round(minutes * 60))
+    return f"{seconds // 86400:02d}:{seconds // 3600 % 24:02d}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"

@@ -78,7 +78,10 @@ class TrialRunner:
                                (cell.name, {**cell.overrides, **cell.then})]
         values: dict[str, Any] = {}
         for p in spec.params:
-            if p.kind == "categorical":
+            if p.kind == "categorical" and any(isinstance(c, (list, dict)) for c in p.choices):
+                # Optuna stores scalar choices only: a list or mapping (channel widths) is suggested as its JSON
+                values[p.key] = json.loads(trial.suggest_categorical(p.key, [json.dumps(c) for c in p.choices]))
+            elif p.kind == "categorical":
                 values[p.key] = trial.suggest_categorical(p.key, list(p.choices))
             elif p.kind == "int":
                 values[p.key] = trial.suggest_int(p.key, int(p.low), int(p.high), log=p.log)
@@ -126,8 +129,9 @@ class TrialRunner:
         callbacks = [OptunaPruning(trial, "val/score")] if prune else []
         if uses_ddp(config):
             return self._run_ddp_stage(config, done)
+        started = time.perf_counter()
         outcome: FitOutcome = run_fit(config, callbacks=callbacks, announce=False)
-        record = outcome_record(outcome)
+        record = {**outcome_record(outcome), "fit_seconds": round(time.perf_counter() - started, 1)}
         done.write_text(json.dumps(record, indent=1))
         return record
 
@@ -164,8 +168,10 @@ class TrialRunner:
                         raise RuntimeError(f"{run_name}: stage {i + 1} left no checkpoint to fine-tune from")
                     init_from = record["best_checkpoint"]
                     trial.set_user_attr(f"stage{i + 1}_checkpoint", init_from)
-            for key in ("run_dir", "best_checkpoint", "best_val_score", "wandb_run_id", "wandb_run_path", "epochs"):
-                trial.set_user_attr(key, record[key])
+            for key in ("run_dir", "best_checkpoint", "best_val_score", "wandb_run_id", "wandb_run_path", "epochs",
+                        "fit_seconds"):
+                if key in record:  # fit_seconds: not in the outcome of a DDP trial
+                    trial.set_user_attr(key, record[key])
             trial.set_user_attr("test", record["test"])
             return self._objective(record)
         except optuna.TrialPruned:
