@@ -131,10 +131,13 @@ def test_compare_on_data_without_real_pairs_invents_no_pose_numbers(tiny_data: d
     assert not any(k.startswith("pose/") for r in out.values() for k in r["overall"])
     summary = json.loads((tmp_path / "eval" / "sift" / "summary.json").read_text())
     assert not any(k.startswith("pose/") for k in summary["overall"])
-    rows = [line.split("|")[1:-1] for line in (tmp_path / "eval" / "compare.md").read_text().splitlines()[2:]]
+    table, differences = (tmp_path / "eval" / "compare.md").read_text().split("\n\nPaired differences")
+    rows = [line.split("|")[1:-1] for line in table.splitlines()[2:]]
     assert len(rows) == 2
     for row in rows:
         assert [c.strip() for c in row[-3:]] == ["–", "–", "–"]  # mAA@5/10/20: no pairs, no number, no bold
+    (difference,) = [line.split("|")[1:-1] for line in differences.splitlines() if line.startswith("| sift − orb")]
+    assert [c.strip() for c in difference[-3:]] == ["–", "–", "–"] and "[" in difference[1]  # planar: an interval
 
 
 def test_table_shows_missing_and_nan_as_dashes_and_never_bold() -> None:
