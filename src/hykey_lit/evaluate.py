@@ -126,8 +126,7 @@ def differences_table(rows: dict[str, dict[str, float]], pairs: dict[str, dict[s
         cells = [f"{first} − {other}"]
         for key, _ in TABLE_COLUMNS:
             d = difference(pairs[first][key], pairs[other][key])
-            cells.append("–" if d is None else f"{d.estimate:+.2f} [{d.low:+.2f}, {d.high:+.2f}]"
-                         + ("" if d.excludes_zero() else " tie"))
+            cells.append("–" if d is None else d.as_difference())
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

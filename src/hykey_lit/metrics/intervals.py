@@ -46,6 +46,10 @@ class Interval:
     def excludes_zero(self) -> bool:
         return self.low > 0 or self.high < 0
 
+    def as_difference(self) -> str:
+        """A difference as the tables print it: ``+1.54 [+0.85, +2.14]``, with " tie" where it holds zero."""
+        return f"{self.estimate:+.2f} [{self.low:+.2f}, {self.high:+.2f}]" + ("" if self.excludes_zero() else " tie")
+
 
 def _mean(values: np.ndarray) -> np.ndarray:
     return values.mean(axis=(-2, -1))

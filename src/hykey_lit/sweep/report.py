@@ -201,8 +201,7 @@ def _cells(rows: list[Row], spec: SweepSpec, bold: str, underline: str) -> tuple
         if with_diff:
             for m in spec.report_metrics:
                 d = r.differences.get(m.label)
-                line.append("-" if d is None else f"{d.estimate:+.2f} [{d.low:+.2f}, {d.high:+.2f}]"
-                            + ("" if d.excludes_zero() else " tie"))
+                line.append("-" if d is None else d.as_difference())
         body.append(line)
     return header, body
 

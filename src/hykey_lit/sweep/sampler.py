@@ -43,4 +43,5 @@ class TrialSeededTPESampler(optuna.samplers.BaseSampler):
 
     def after_trial(self, study: optuna.Study, trial: FrozenTrial, state: TrialState,
                     values: list[float] | None) -> None:
-        self._samplers.pop(trial.number, optuna.samplers.TPESampler()).after_trial(study, trial, state, values)
+        self._for(trial).after_trial(study, trial, state, values)
+        self._samplers.pop(trial.number)

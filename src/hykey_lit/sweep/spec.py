@@ -305,12 +305,12 @@ def _start_from(path: Path, value: Any, params: list[Param]) -> tuple[dict[str, 
     if not isinstance(value, list):
         raise _fail(path, "start_from: a list of mappings, each a value for every key of 'search'")
     out = []
+    keys = {p.key for p in params}
     for i, item in enumerate(value):
-        if not isinstance(item, dict) or set(item) != {p.key for p in params}:
-            missing = sorted({p.key for p in params} - set(item)) if isinstance(item, dict) else []
-            extra = sorted(set(item) - {p.key for p in params}) if isinstance(item, dict) else []
-            raise _fail(path, f"start_from[{i}]: give a value for every key of 'search' (missing {missing}, "
-                              f"not searched {extra})")
+        given = set(item) if isinstance(item, dict) else set()
+        if given != keys:
+            raise _fail(path, f"start_from[{i}]: give a value for every key of 'search' (missing "
+                              f"{sorted(keys - given)}, not searched {sorted(given - keys)})")
         for p in params:
             v = item[p.key]
             inside = v in p.choices if p.kind == "categorical" else (
