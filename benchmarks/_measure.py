@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import os
 import threading
 import time
@@ -9,8 +10,28 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
+import yaml
 
+from hykey_lit import HyKeyNet
+from hykey_lit.configs import packaged_config
 from hykey_lit.cpu_backend.cpu_memory import allocated_bytes
+
+
+def preset_widths(name: str) -> tuple[tuple[int, ...], int]:
+    """The HyKeyNet channels and descriptor size of a packaged config (``demo``, ``paper``), read from the file,
+    so that a benchmark's "demo" row follows the recipe when a search moves it; a width the config leaves out is
+    HyKeyNet's default."""
+    with open(packaged_config(name)) as f:
+        config = yaml.safe_load(f)
+    args = config.get("model", {}).get("network", {}).get("init_args", {}) or {}
+    defaults = inspect.signature(HyKeyNet).parameters
+    return (tuple(args.get("channels", defaults["channels"].default)), int(args.get("dim", defaults["dim"].default)))
+
+
+def widths_label(name: str) -> str:
+    """``demo (16/32/64, D 32)``: a preset named with its widths."""
+    channels, dim = preset_widths(name)
+    return f"{name} ({'/'.join(map(str, channels))}, D {dim})"
 
 
 def _rss_bytes() -> int:

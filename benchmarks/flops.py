@@ -12,14 +12,18 @@ losses and DKD are left out (well under 1% of the network's operations).
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+sys.path.insert(0, str(Path(__file__).parent))
+
+from _measure import preset_widths, widths_label
 from hykey_lit import HyKeyNet
 
-WIDTHS = {"paper (32/64/128, D 128)": {"channels": (32, 64, 128), "dim": 128},
-          "demo (8/16/32, D 32)": {"channels": (8, 16, 32), "dim": 32}}
+WIDTHS = {widths_label(name): dict(zip(("channels", "dim"), preset_widths(name))) for name in ("paper", "demo")}
 IMAGES_PER_STEP = 15  # batch 6: 3 robotic samples x (I0, I1, I2) + 3 in-vivo x (I0, I1)
 
 

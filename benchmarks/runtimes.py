@@ -4,7 +4,7 @@
 
 Rows: eager PyTorch with the CPU kernels (``implementation="auto"`` on a CPU), eager PyTorch with the plain
 layers, ``torch.compile`` of the plain layers, and onnxruntime (CPU) on the graph ``export --onnx`` writes; each
-at the demo widths (8, 16, 32; D 32) and the paper's (32, 64, 128; D 128), batch 1, 1,024 keypoints. The ratio
+at the widths of the packaged demo and paper configs (read from them), batch 1, 1,024 keypoints. The ratio
 is against eager PyTorch with the CPU kernels. ``benchmarks/inference.py --runtime onnxruntime`` runs this.
 """
 
@@ -22,11 +22,9 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from _measure import print_table
+from _measure import preset_widths, print_table, widths_label
 from hykey_lit import HyKeyNet
 from hykey_lit.onnx_export import ExportableDetector, export_onnx
-
-WIDTHS = {"demo": ((8, 16, 32), 32), "paper": ((32, 64, 128), 128)}
 
 
 def _seconds(call: Callable[[], object], repeats: int) -> float:
@@ -54,7 +52,9 @@ def main(argv: list[str] | None = None) -> None:
     options.intra_op_num_threads = args.threads
     print(f"cpu, {args.threads} threads, torch {torch.__version__}, onnxruntime {ort.__version__}", flush=True)
     rows = []
-    for width, (channels, dim) in WIDTHS.items():
+    for preset in ("demo", "paper"):
+        width = widths_label(preset)
+        channels, dim = preset_widths(preset)
         torch.manual_seed(0)
         net = HyKeyNet(channels=channels, dim=dim).eval()
         with tempfile.TemporaryDirectory() as folder:

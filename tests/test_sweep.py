@@ -616,3 +616,40 @@ def test_report_bolds_only_a_lead_whose_paired_interval_excludes_zero(tmp_path: 
     assert "| C |" in md and "**" in md.split("| C |")[1].split("\n")[0] and "<u>" not in md
     paths = write_report(spec, study, tmp_path / "report", log_wandb=False)  # the plot with error bars
     assert paths["plot"].stat().st_size > 10_000
+
+
+def test_a_worker_runs_any_queued_cell_of_the_file(tmp_path: Path, tiny_data: dict) -> None:
+    """Optuna hands a worker whatever trial is queued: a worker started with ``--cells A`` (or before the file
+    gained a cell) must still run another command's queued cells with their own overrides and replicate seeds,
+    not fail them; a cell the file does not have fails with a message naming the file and its cells."""
+    from hykey_lit.sweep.worker import TrialRunner
+
+    grid = [{"name": "A", "set": {"model.lr": 1e-3}}, {"name": "B", "set": {"model.lr": 2e-3}}]
+    path = write_sweep(tmp_path, tiny_data, grid=grid, replicates=2)
+    spec = load_spec(path)
+    study = open_study(spec)
+    runner = TrialRunner(spec.expanded(1, ["A"]), study.study_name)  # this worker's own run: one seed of A only
+    # another command queued the whole grid with 3 seeds
+    assert enqueue_grid(study, spec.expanded(3)) == ["A", "A.r1", "A.r2", "B", "B.r1", "B.r2"]
+    resolved = {}
+    for _ in range(6):
+        trial = study.ask()
+        name, stages = runner._stages(trial)
+        resolved[name] = (stages[0][1]["model.lr"], runner._seed_offset)
+    assert resolved == {"A": (1e-3, 0), "A.r1": (1e-3, 1000), "A.r2": (1e-3, 2000),
+                        "B": (2e-3, 0), "B.r1": (2e-3, 1000), "B.r2": (2e-3, 2000)}
+
+    # the file gains a cell while the worker runs; a later command queues it
+    grown = [*grid, {"name": "C", "set": {"model.lr": 3e-3}}]
+    path = write_sweep(tmp_path, tiny_data, grid=grown, replicates=2)
+    assert enqueue_grid(study, load_spec(path).expanded(2, ["C"])) == ["C", "C.r1"]
+    for expected in (("C", 0), ("C.r1", 1000)):
+        name, stages = runner._stages(study.ask())
+        assert (name, stages[0][1]["model.lr"], runner._seed_offset) == (*expected[:1], 3e-3, expected[1])
+
+    # a cell taken out of the file: the trial fails, and says which cells the file has
+    path = write_sweep(tmp_path, tiny_data, grid=grid, replicates=2)
+    study.enqueue_trial({"cell": "C.r2"})
+    with pytest.raises(KeyError, match=r"grid.yaml: the study queued cell 'C.r2', which the file does not have "
+                                       r"\(its cells: A, B\)"):
+        runner._stages(study.ask())

@@ -135,6 +135,22 @@ class SweepSpec:
                 return c
         raise KeyError(f"{self.path}: no grid cell named {name!r}")
 
+    def resolve_cell(self, name: str) -> Cell:
+        """The cell a queued trial names, also where this expansion leaves it out: replicate k of a grid cell
+        (``<cell>.r<k>``) past this expansion's replicates, which another ``sweep run --replicates`` queued."""
+        try:
+            return self.cell(name)
+        except KeyError:
+            pass
+        match = re.fullmatch(r"(.+)\.r([1-9][0-9]*)", name)
+        if match:
+            for c in self.cells:
+                if c.name == match.group(1) and c.replicate == 0:
+                    return replace(c, name=name, base=c.name, replicate=int(match.group(2)))
+        cells = sorted({c.group for c in self.cells})
+        raise KeyError(f"{self.path}: the study queued cell {name!r}, which the file does not have (its cells: "
+                       f"{', '.join(cells)})")
+
 
 def scale_label(spec: SweepSpec, scale: str | None) -> str:
     """The scale a run stands for: ``--scale``, else the file's ``base``; ``custom`` for a base config file."""

@@ -23,7 +23,7 @@ from optuna.trial import TrialState
 
 from ..fit import FitOutcome, run_fit
 from .pruning import OptunaPruning
-from .spec import SweepSpec
+from .spec import SweepSpec, load_spec
 from .study import ERROR, INTERRUPTED, cell_of, open_study, trials_by_state
 from .trial_config import trial_config
 
@@ -70,7 +70,12 @@ class TrialRunner:
             queued = (_frozen(trial).system_attrs.get("fixed_params") or {}).get("cell")
             if queued is None:
                 queued = trial.suggest_categorical("cell", [c.name for c in spec.cells])
-            cell = spec.cell(queued)
+            try:
+                cell = spec.resolve_cell(queued)
+            except KeyError:
+                # Optuna hands a worker any queued trial: one of a cell its own --cells left out, or of a cell
+                # added to the file after it started. The file is the grid's source of truth: read it again.
+                cell = load_spec(spec.path).resolve_cell(queued)
             self._seed_offset = 1000 * cell.replicate  # a replicate trains with another seed, on the same data
             if cell.then is None:
                 return cell.name, [(cell.name, dict(cell.overrides))]
