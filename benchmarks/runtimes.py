@@ -1,6 +1,6 @@
 """Frames per second of the network and its detector on this machine's runtimes, as ratios measured in one run.
 
-    python benchmarks/runtimes.py [--threads N] [--repeats 5] [--sizes 160x256 272x512]
+    python benchmarks/runtimes.py [--threads N] [--repeats 5] [--sizes 160x256 272x512] [--presets demo paper]
 
 Rows: eager PyTorch with the CPU kernels (``implementation="auto"`` on a CPU), eager PyTorch with the plain
 layers, ``torch.compile`` of the plain layers, and onnxruntime (CPU) on the graph ``export --onnx`` writes; each
@@ -43,6 +43,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--top-k", type=int, default=1024)
     parser.add_argument("--sizes", nargs="+", default=["160x256", "272x512"])
+    parser.add_argument("--presets", nargs="+", default=["demo", "paper"], choices=["demo", "paper"],
+                        help="the packaged configs whose network widths are timed")
     parser.add_argument("--no-compile", action="store_true", help="skip torch.compile (it needs a C++ compiler)")
     args = parser.parse_args(argv)
     import onnxruntime as ort
@@ -52,7 +54,7 @@ def main(argv: list[str] | None = None) -> None:
     options.intra_op_num_threads = args.threads
     print(f"cpu, {args.threads} threads, torch {torch.__version__}, onnxruntime {ort.__version__}", flush=True)
     rows = []
-    for preset in ("demo", "paper"):
+    for preset in args.presets:
         width = widths_label(preset)
         channels, dim = preset_widths(preset)
         torch.manual_seed(0)
