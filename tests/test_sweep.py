@@ -91,7 +91,11 @@ def test_shipped_schedule_and_search_files_load() -> None:
     assert config["trainer"]["max_time"] == "00:00:10:00" and config["test"] is False
     claims = load_spec(REPO / "ablations" / "demo_claims.yaml")
     assert [c.name for c in claims.cells if c.replicate == 0] == ["hykey", "hykey-noPE", "rgb", "alike-rgb",
-                                                                  "superpoint-rgb"]
+                                                                  "hs-alike", "superpoint-rgb"]
+    # HS-ALIKE is the ALIKE-style RGB cell's network on the 16 bands: only the input differs
+    alike, hs_alike = claims.cell("alike-rgb").overrides, claims.cell("hs-alike").overrides
+    assert alike["model.input"] == "rgb" and "model.input" not in hs_alike
+    assert alike["model.network"] == hs_alike["model.network"]
     assert claims.replicates == 3 and claims.compare_to == "hykey" and len(claims.report_metrics) == 7
 
 
