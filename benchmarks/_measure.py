@@ -28,9 +28,8 @@ def preset_widths(name: str) -> tuple[tuple[int, ...], int]:
     return (tuple(args.get("channels", defaults["channels"].default)), int(args.get("dim", defaults["dim"].default)))
 
 
-def widths_label(name: str) -> str:
+def widths_label(name: str, channels: tuple[int, ...], dim: int) -> str:
     """``demo (16/32/64, D 32)``: a preset named with its widths."""
-    channels, dim = preset_widths(name)
     return f"{name} ({'/'.join(map(str, channels))}, D {dim})"
 
 

@@ -23,7 +23,17 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _measure import preset_widths, widths_label
 from hykey_lit import HyKeyNet
 
-WIDTHS = {widths_label(name): dict(zip(("channels", "dim"), preset_widths(name))) for name in ("paper", "demo")}
+
+def _preset_networks() -> dict[str, dict]:
+    """The paper's and the demo's HyKeyNet widths, from the packaged configs, by their labels."""
+    networks = {}
+    for name in ("paper", "demo"):
+        channels, dim = preset_widths(name)
+        networks[widths_label(name, channels, dim)] = {"channels": channels, "dim": dim}
+    return networks
+
+
+WIDTHS = _preset_networks()
 IMAGES_PER_STEP = 15  # batch 6: 3 robotic samples x (I0, I1, I2) + 3 in-vivo x (I0, I1)
 
 

@@ -55,8 +55,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"cpu, {args.threads} threads, torch {torch.__version__}, onnxruntime {ort.__version__}", flush=True)
     rows = []
     for preset in args.presets:
-        width = widths_label(preset)
         channels, dim = preset_widths(preset)
+        width = widths_label(preset, channels, dim)
         torch.manual_seed(0)
         net = HyKeyNet(channels=channels, dim=dim).eval()
         with tempfile.TemporaryDirectory() as folder:

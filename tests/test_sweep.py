@@ -647,9 +647,9 @@ def test_a_worker_runs_any_queued_cell_of_the_file(tmp_path: Path, tiny_data: di
     grown = [*grid, {"name": "C", "set": {"model.lr": 3e-3}}]
     path = write_sweep(tmp_path, tiny_data, grid=grown, replicates=2)
     assert enqueue_grid(study, load_spec(path).expanded(2, ["C"])) == ["C", "C.r1"]
-    for expected in (("C", 0), ("C.r1", 1000)):
+    for expected_name, expected_offset in (("C", 0), ("C.r1", 1000)):
         name, stages = runner._stages(study.ask())
-        assert (name, stages[0][1]["model.lr"], runner._seed_offset) == (*expected[:1], 3e-3, expected[1])
+        assert (name, stages[0][1]["model.lr"], runner._seed_offset) == (expected_name, 3e-3, expected_offset)
 
     # a cell taken out of the file: the trial fails, and says which cells the file has
     path = write_sweep(tmp_path, tiny_data, grid=grid, replicates=2)

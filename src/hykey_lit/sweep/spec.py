@@ -41,6 +41,10 @@ class Cell:
         """The grid cell of the sweep file that this (replicate) cell belongs to."""
         return self.base or self.name
 
+    def replicated(self, k: int) -> Cell:
+        """Replicate ``k`` of this grid cell: itself for 0, else ``<name>.r<k>``."""
+        return self if k == 0 else replace(self, name=f"{self.name}.r{k}", base=self.name, replicate=k)
+
 
 @dataclass(frozen=True)
 class Param:
@@ -125,8 +129,7 @@ class SweepSpec:
         n = self.replicates if replicates is None else replicates
         if n < 1:
             raise SweepSpecError(f"{self.path}: replicates must be >= 1, got {n}")
-        cells = [c if k == 0 else replace(c, name=f"{c.name}.r{k}", base=c.name, replicate=k)
-                 for c in base for k in range(n)]
+        cells = [c.replicated(k) for c in base for k in range(n)]
         return replace(self, cells=tuple(cells), replicates=n, trials=len(cells))
 
     def cell(self, name: str) -> Cell:
@@ -146,7 +149,7 @@ class SweepSpec:
         if match:
             for c in self.cells:
                 if c.name == match.group(1) and c.replicate == 0:
-                    return replace(c, name=name, base=c.name, replicate=int(match.group(2)))
+                    return c.replicated(int(match.group(2)))
         cells = sorted({c.group for c in self.cells})
         raise KeyError(f"{self.path}: the study queued cell {name!r}, which the file does not have (its cells: "
                        f"{', '.join(cells)})")
