@@ -21,7 +21,7 @@ from optuna.trial import TrialState
 from hykey_lit.sweep import SweepSpecError, enqueue_grid, load_spec, open_study
 from hykey_lit.sweep.__main__ import main as sweep_main
 from hykey_lit.sweep.report import latex_table, markdown_table, table_rows, write_report
-from hykey_lit.sweep.study import cell_of, enqueue_start, trials_by_state
+from hykey_lit.sweep.study import cell_of, encode_params, enqueue_start, trials_by_state
 from hykey_lit.sweep.trial_config import parse_sets, set_dotted, trial_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -310,6 +310,11 @@ def test_a_search_queues_its_start_once_and_checks_it(tmp_path: Path, tiny_data:
     (queued,) = study.trials
     assert queued.state == TrialState.WAITING
     assert queued.system_attrs["fixed_params"] == {"model.lr": 1e-3, "model.network.init_args.channels": "[6, 12, 24]"}
+    # a scalar beside list choices is stored as JSON too, as the worker suggests it
+    mixed = {"model.network.init_args.channels": {"type": "categorical", "choices": [None, [6, 12, 24]]}}
+    spec = load_spec(write_sweep(tmp_path, tiny_data, name="m", search=mixed,
+                                 start_from=[{"model.network.init_args.channels": None}]))
+    assert encode_params(spec, spec.start_from[0]) == {"model.network.init_args.channels": "null"}
     for bad, message in (({"model.lr": 1e-3}, r"missing \['model.network.init_args.channels'\]"),
                          ({**start, "model.lr": 1.0}, r"start_from\[0\].model.lr: 1.0 is not in \[0.0001, 0.01\]"),
                          ({**start, "model.network.init_args.channels": [1, 2, 3]}, "is not one of")):

@@ -57,6 +57,12 @@ class Param:
     log: bool = False
     choices: tuple[Any, ...] = ()
 
+    @property
+    def stored_as_json(self) -> bool:
+        """A categorical with a list or mapping among its choices (channel widths): Optuna stores scalar choices
+        only, so every choice of it -- and every value queued for it -- is stored as its JSON."""
+        return self.kind == "categorical" and any(isinstance(c, (list, dict)) for c in self.choices)
+
 
 @dataclass(frozen=True)
 class ReportMetric:

@@ -129,13 +129,9 @@ def cell_of(trial: optuna.trial.FrozenTrial) -> str | None:
 
 
 def encode_params(spec: SweepSpec, values: dict[str, Any]) -> dict[str, Any]:
-    """Values of the search's keys as Optuna stores them: a list or mapping choice as its JSON (the worker's
-    suggestion decodes it)."""
-    out = {}
-    for p in spec.params:
-        v = values[p.key]
-        out[p.key] = json.dumps(v) if p.kind == "categorical" and isinstance(v, (list, dict)) else v
-    return out
+    """Values of the search's keys as Optuna stores them: the JSON of a value of a categorical stored as JSON
+    (``Param.stored_as_json``; the worker's suggestion decodes it)."""
+    return {p.key: json.dumps(values[p.key]) if p.stored_as_json else values[p.key] for p in spec.params}
 
 
 def enqueue_start(study: optuna.Study, spec: SweepSpec) -> int:

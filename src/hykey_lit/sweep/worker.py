@@ -83,8 +83,7 @@ class TrialRunner:
                                (cell.name, {**cell.overrides, **cell.then})]
         values: dict[str, Any] = {}
         for p in spec.params:
-            if p.kind == "categorical" and any(isinstance(c, (list, dict)) for c in p.choices):
-                # Optuna stores scalar choices only: a list or mapping (channel widths) is suggested as its JSON
+            if p.stored_as_json:
                 values[p.key] = json.loads(trial.suggest_categorical(p.key, [json.dumps(c) for c in p.choices]))
             elif p.kind == "categorical":
                 values[p.key] = trial.suggest_categorical(p.key, list(p.choices))
