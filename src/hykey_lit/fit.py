@@ -77,7 +77,7 @@ def apply_profile(name: str | None, trainer_config: dict[str, Any]) -> None:
     if name is None:
         return
     if name not in PROFILES:
-        raise SystemExit(f"--profile {name!r}: the profiles are {sorted(PROFILES)}")
+        raise SystemExit(f"error: --profile {name!r}: the profiles are {sorted(PROFILES)}")
     profile = PROFILES[name]
     if trainer_config.get("precision") is None:
         trainer_config["precision"] = profile["precision"]
@@ -173,8 +173,8 @@ class HyKeyCLI(LightningCLI):
         first_process = os.environ.get("LOCAL_RANK", "0") == "0" and os.environ.get("NODE_RANK", "0") == "0"
         if first_process and not cfg["ckpt_path"] and holds_a_run(run_dir):
             if not cfg["overwrite"]:
-                raise SystemExit(f"{run_dir} holds an earlier run (checkpoints or logs): resume it with --ckpt_path "
-                                 "last, choose another --run_name, or replace it with --overwrite true")
+                raise SystemExit(f"error: {run_dir} holds an earlier run (checkpoints or logs): resume it with "
+                                 "--ckpt_path last, choose another --run_name, or replace it with --overwrite true")
             print(f"--overwrite: removing the earlier run in {run_dir}")
             shutil.rmtree(run_dir)
         try:
@@ -182,7 +182,7 @@ class HyKeyCLI(LightningCLI):
             (run_dir / ".write_test").touch()
             (run_dir / ".write_test").unlink()
         except OSError as err:
-            raise SystemExit(f"cannot write the run folder {run_dir}: {err.strerror or err}") from err
+            raise SystemExit(f"error: cannot write the run folder {run_dir}: {err.strerror or err}") from err
         csv_file = run_dir / "csv" / "metrics.csv"
         if cfg["ckpt_path"] and csv_file.exists():
             # Lightning's CSV writer starts metrics.csv afresh: keep the interrupted part beside it
@@ -279,7 +279,7 @@ def _fit_or_interrupt(cli: HyKeyCLI, ckpt_path: str | None) -> None:
     """``trainer.fit``; Lightning answers Ctrl-C with ``sys.exit(1)`` and leaves SIGINT ignored: here the default
     handler comes back and a ``KeyboardInterrupt`` goes up, so that callers (a sweep worker) see an interrupt."""
     try:
-        cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt_path)
+        cli.trainer.fit(cli.model, datamodule=cli.datamodule, ckpt_path=ckpt_path, weights_only=True)
     except SystemExit:
         if cli.trainer.interrupted:
             signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -342,16 +342,16 @@ def _run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None, anno
     if ckpt_path == "last":
         ckpt_path = str(run_dir / "checkpoints" / "last.ckpt")
         if not Path(ckpt_path).exists():
-            raise SystemExit(f"--ckpt_path last: no {ckpt_path} to resume from")
+            raise SystemExit(f"error: --ckpt_path last: no {ckpt_path} to resume from")
     if ckpt_path:
         try:  # one line for a truncated, foreign or other-network checkpoint, before Lightning reads it
             saved = HyKeyLitModule.from_checkpoint(ckpt_path).hparams["network_spec"]
         except CheckpointError as err:
-            raise SystemExit(f"--ckpt_path: {err}") from None
+            raise SystemExit(f"error: --ckpt_path: {err}") from None
         wanted = network_spec(cli.model.network)
         if json.dumps(saved, sort_keys=True, default=str) != json.dumps(wanted, sort_keys=True, default=str):
-            raise SystemExit(f"--ckpt_path {ckpt_path}: its network {saved} is not this run's {wanted}; resume with "
-                             "the run's own config, or start from its weights with --model.init_from")
+            raise SystemExit(f"error: --ckpt_path {ckpt_path}: its network {saved} is not this run's {wanted}; "
+                             "resume with the run's own config, or start from its weights with --model.init_from")
     try:
         _fit_or_interrupt(cli, ckpt_path)
         outcome.epochs_run = cli.trainer.current_epoch
@@ -366,7 +366,7 @@ def _run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None, anno
                 print("notice: no training step ran (trainer.max_epochs 0?): the test below scores the initial, "
                       "untrained weights")
             # Lightning's own table repeats ours below: on a terminal only (a log keeps one)
-            cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best,
+            cli.trainer.test(cli.model, datamodule=cli.datamodule, ckpt_path=best, weights_only=True,
                              verbose=announce and to_terminal())
             results = getattr(cli.model, "test_results", None)
             if results:

@@ -6,7 +6,6 @@ arguments in ``hyper_parameters.network_spec``) and the released HyKey checkpoin
 
 from __future__ import annotations
 
-import importlib
 import pickle
 import re
 from dataclasses import dataclass
@@ -16,6 +15,7 @@ from typing import Any, Literal
 import torch
 from torch import nn
 
+from ..models.registry import UnregisteredNetwork, build_registered, network_class
 from .errors import CheckpointError
 from .pickle_guard import RefusedGlobal, contains_stand_ins, guarded_load
 from .reference import is_reference_state, network_args, reference_to_hykey
@@ -70,12 +70,18 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
             raise _unreadable(p, err) from err
     except Exception as err:  # truncated zip, a text file, ...: all unusable here
         raise _unreadable(p, err) from err
+    if isinstance(ckpt, dict):
+        if not isinstance(ckpt.get("hyper_parameters", {}), dict):
+            raise CheckpointError(f"{p}: hyper_parameters is a {type(ckpt['hyper_parameters']).__name__}, not a "
+                                  "mapping")
+        _check_network_spec(p, ckpt.get("hyper_parameters"))
     if need_network:
         if not isinstance(ckpt, dict) or not isinstance(ckpt.get("state_dict"), dict):
             raise CheckpointError(f"{p}: not a checkpoint of python -m hykey_lit.fit nor a released HyKey "
                                   "checkpoint (it has no state_dict)")
         state = ckpt["state_dict"]
-        if not is_reference_state(state) and "network_spec" not in (ckpt.get("hyper_parameters") or {}):
+        hparams = ckpt.get("hyper_parameters")
+        if not is_reference_state(state) and not (isinstance(hparams, dict) and "network_spec" in hparams):
             raise CheckpointError(f"{p}: not a checkpoint of python -m hykey_lit.fit (no "
                                   "hyper_parameters.network_spec) nor a released HyKey checkpoint (no "
                                   "encoder_blocks.* weights)")
@@ -101,9 +107,32 @@ def network_spec(network: nn.Module) -> dict[str, Any]:
     return {"class_path": f"{cls.__module__}.{cls.__qualname__}", "init_args": dict(getattr(network, "init_args", {}))}
 
 
-def build_network(spec: dict[str, Any]) -> nn.Module:
-    module, _, name = spec["class_path"].rpartition(".")
-    return getattr(importlib.import_module(module), name)(**spec.get("init_args", {}))
+def build_network(spec: dict[str, Any], where: str = "network_spec",
+                  weights: dict[str, torch.Tensor] | None = None) -> nn.Module:
+    """The registered network a spec names (``models.registry``: a string from a file is never imported).
+    ``where`` names the spec's source in a refusal; ``weights`` bound what the arguments may allocate."""
+    try:
+        return build_registered(spec, where, weights)
+    except UnregisteredNetwork as err:
+        raise CheckpointError(str(err)) from None
+
+
+def _check_network_spec(path: Path, hparams: Any) -> None:
+    """A fit checkpoint's ``network_spec`` names a registered network, or the file is refused at once."""
+    if not isinstance(hparams, dict) or "network_spec" not in hparams:
+        return
+    spec = hparams["network_spec"]
+    where = f"{path}: hyper_parameters.network_spec"
+    if not isinstance(spec, dict):
+        raise CheckpointError(f"{where}: a mapping with class_path and init_args was expected, got a "
+                              f"{type(spec).__name__}")
+    try:
+        network_class(spec.get("class_path"), f"{where}.class_path")
+    except UnregisteredNetwork as err:
+        raise CheckpointError(str(err)) from None
+    bad = contains_stand_ins(spec.get("init_args"))
+    if bad:
+        raise CheckpointError(f"{where}.init_args: holds an object that is not plain data ({bad[0]}): refused")
 
 
 def network_weights(ckpt: dict[str, Any]) -> dict[str, torch.Tensor]:
@@ -116,15 +145,26 @@ def network_weights(ckpt: dict[str, Any]) -> dict[str, torch.Tensor]:
     return dict(state)
 
 
-def checkpoint_band_stats(checkpoint: dict[str, Any]) -> tuple[Any, bool] | None:
+def checkpoint_band_stats(checkpoint: dict[str, Any], where: str | Path = "the checkpoint"
+                          ) -> tuple[Any, bool] | None:
     """(BandStats, radiometric) the checkpoint's network was trained with, or None (a released checkpoint,
     or one older than that record)."""
     from ..data import BandStats
 
     saved = checkpoint.get("band_stats")
-    if not saved:
+    if saved is None or (isinstance(saved, dict) and not saved):
         return None
-    return BandStats(saved["lo"].double().numpy(), saved["hi"].double().numpy()), bool(saved["radiometric"])
+    arrays = [saved.get(k) for k in ("lo", "hi")] if isinstance(saved, dict) else []
+    usable = len(arrays) == 2 and all(isinstance(a, torch.Tensor) and a.is_floating_point() and a.ndim == 1
+                                      and a.numel() >= 1 and bool(torch.isfinite(a).all()) for a in arrays)
+    if not usable or arrays[0].shape != arrays[1].shape:
+        raise CheckpointError(f"{where}: band_stats must hold two finite float tensors lo and hi of one length "
+                              "per band")
+    try:
+        stats = BandStats(arrays[0].double().numpy(), arrays[1].double().numpy())
+    except ValueError as err:
+        raise CheckpointError(f"{where}: band_stats: {err}") from None
+    return stats, bool(saved.get("radiometric", False))
 
 
 @dataclass
@@ -158,7 +198,7 @@ def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> 
         except KeyError as err:
             raise CheckpointError(f"{file}: a released-layout checkpoint without the weight {err}") from None
     else:
-        network = build_network(hparams["network_spec"])
+        network = build_network(hparams["network_spec"], f"{file}: hyper_parameters.network_spec", weights)
         if hparams.get("input", "hsi") != "hsi":
             network.set_input_view(SpectralInput(hparams["input"]))
     try:
@@ -167,6 +207,6 @@ def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> 
         lines = [line.strip() for line in str(err).splitlines()[1:] if line.strip()]
         raise CheckpointError(f"{file}: its weights do not fit the network it names ({len(lines)} problems, "
                               f"first: {lines[0][:200] if lines else err})") from err
-    saved = checkpoint_band_stats(ckpt)
+    saved = checkpoint_band_stats(ckpt, file)
     stats, radiometric = saved if saved is not None else (None, False)
     return LoadedNetwork(network.eval(), file, layout, stats, radiometric, hparams)

@@ -10,6 +10,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from ..errors import Refusal
 from .errors import CheckpointError
 from .files import build_network, find_checkpoint, network_weights, read_checkpoint
 
@@ -23,9 +24,12 @@ def module_from_checkpoint(cls: type, path: str | Path, map_location: str | torc
                               "config of this project) and cannot be resumed: start from its weights with "
                               "--model.init_from")
     hp = dict(ckpt["hyper_parameters"])
-    network = build_network(hp.pop("network_spec"))
+    network = build_network(hp.pop("network_spec"), f"{path}: hyper_parameters.network_spec", network_weights(ckpt))
     accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "network", "init_from", "compile"}
-    module = cls(network=network, **{k: v for k, v in hp.items() if k in accepted})
+    try:
+        module = cls(network=network, **{k: v for k, v in hp.items() if k in accepted})
+    except (Refusal, TypeError, ValueError) as err:  # the module's own checks of values read from the file
+        raise CheckpointError(f"{path}: hyper_parameters: {' '.join(str(err).split())[:200]}") from None
     try:
         module.load_state_dict(ckpt["state_dict"])
     except RuntimeError as err:

@@ -1,10 +1,11 @@
 """Networks and keypoint detection."""
 
 from .base import DenseKeypointNet
-from .baselines import NETWORKS, HSAlikeNet, HSSPNNet
+from .baselines import HSAlikeNet, HSSPNNet
 from .dkd import DetectedKeypoints, detect_keypoints, sample_descriptors, sample_map, simple_nms
 from .hykey_net import HyKeyNet
 from .masking import intensity_mask
+from .registry import NETWORKS, UnregisteredNetwork, network_class, register_network, registered_networks
 
 __all__ = [
     "NETWORKS",
@@ -18,4 +19,8 @@ __all__ = [
     "sample_descriptors",
     "sample_map",
     "simple_nms",
+    "UnregisteredNetwork",
+    "network_class",
+    "register_network",
+    "registered_networks",
 ]

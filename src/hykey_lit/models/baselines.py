@@ -15,6 +15,7 @@ from torch import Tensor, nn
 
 from .base import DenseKeypointNet
 from .masking import MASK_MAX_MEAN, MASK_MIN_MEAN
+from .registry import register_network
 
 
 def _conv(cin: int, cout: int) -> nn.Sequential:
@@ -36,6 +37,7 @@ class _DetectorDefaults(DenseKeypointNet):
         return tuple(channels)
 
 
+@register_network("hs_alike", "hykey_lit.models.HSAlikeNet")
 class HSAlikeNet(_DetectorDefaults):
     """ALIKE-style network on bands as channels (``hs_alike``)."""
 
@@ -62,6 +64,7 @@ class HSAlikeNet(_DetectorDefaults):
         return out[:, -1:], out[:, :-1]
 
 
+@register_network("hsspn", "hykey_lit.models.HSSPNNet")
 class HSSPNNet(_DetectorDefaults):
     """SuperPoint-style network on stacked bands (``hsspn``)."""
 
@@ -86,6 +89,3 @@ class HSSPNNet(_DetectorDefaults):
                                     align_corners=True)
         return logits, descriptors
 
-
-NETWORKS = {"hykey": "hykey_lit.models.HyKeyNet", "hs_alike": "hykey_lit.models.HSAlikeNet",
-            "hsspn": "hykey_lit.models.HSSPNNet"}

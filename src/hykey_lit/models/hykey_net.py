@@ -12,6 +12,7 @@ from torch import Tensor, nn
 from .base import DenseKeypointNet
 from .kernels import SparseDescriptors, cpu_forward
 from .masking import MASK_MAX_MEAN, MASK_MIN_MEAN
+from .registry import register_network
 
 Implementation = Literal["auto", "plain", "cpu"]
 IMPLEMENTATIONS = ("auto", "plain", "cpu")
@@ -44,6 +45,7 @@ class EncoderStage(nn.Module):
         return F.max_pool3d(x, kernel_size=(1, 2, 2), stride=(1, 2, 2))
 
 
+@register_network("hykey", "hykey_lit.HyKeyNet", "hykey_lit.models.HyKeyNet")
 class HyKeyNet(DenseKeypointNet):
     """HyKey keypoint detector and descriptor for hyperspectral cubes.
 

@@ -23,6 +23,7 @@ from ..losses.objective import HyKeyObjective
 from ..metrics import PlanarMetrics, PoseMetrics
 from ..metrics.scoring import PairScores
 from ..models import HyKeyNet
+from ..models.registry import UnregisteredNetwork, class_path, network_class
 from ..models.spectral_input import SpectralInput, input_channels
 from .nonfinite import NonFiniteSkip
 
@@ -79,6 +80,10 @@ class HyKeyLitModule(L.LightningModule):
     ) -> None:
         super().__init__()
         self.network = network if network is not None else HyKeyNet()
+        try:  # its checkpoints will name it: only a registered network can be rebuilt from a file
+            network_class(class_path(type(self.network)), "model.network", "its checkpoints could not be read")
+        except UnregisteredNetwork as err:
+            raise checks.ConfigError(str(err)) from None
         try:
             channels = input_channels(input)
         except ValueError as err:
@@ -86,7 +91,8 @@ class HyKeyLitModule(L.LightningModule):
         if input != "hsi":
             if getattr(self.network, "bands", channels) != channels:  # the same network, on C input channels
                 spec = network_spec(self.network)
-                self.network = build_network({**spec, "init_args": {**spec["init_args"], "bands": channels}})
+                spec = {**spec, "init_args": {**spec["init_args"], "bands": channels}}
+                self.network = build_network(spec, "model.network")
             self.network.set_input_view(SpectralInput(input))
         unknown = set(weights or {}) - set(LOSS_TERMS)
         if unknown:
