@@ -39,11 +39,14 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         with open(partial, "rb") as f:
             os.fsync(f.fileno())
         os.replace(partial, target)
-    except BaseException:
+    except BaseException as err:
         if partial.is_dir():
             shutil.rmtree(partial, ignore_errors=True)
         else:
             partial.unlink(missing_ok=True)
+        if isinstance(err, OSError) and err.errno is not None and err.filename in (None, str(partial)):
+            # a write() that fails (a full disk) names no file: name the one the user asked for
+            raise OSError(err.errno, err.strerror or str(err), str(target)) from err
         raise
 
 

@@ -325,10 +325,13 @@ def _run_fit(args: list[str] | dict[str, Any], callbacks: list[Any] | None, anno
     warnings.filterwarnings("ignore", message="LightningCLI's args parameter is intended")
     try:
         cli = HyKeyCLI(HyKeyLitModule, HyKeyDataModule, run=False, args=cli_args,
-                       save_config_kwargs={"overwrite": True}, parser_kwargs={"prog": "python -m hykey_lit.fit"},
-                       extra_callbacks=callbacks)
+                       save_config_kwargs={"overwrite": True}, extra_callbacks=callbacks,
+                       parser_kwargs={"prog": "python -m hykey_lit.fit", "exit_on_error": False})
     except (ConfigError, CheckpointError) as err:  # a setting that cannot be meant, a bad model.init_from: one line
         raise SystemExit(f"error: {err}") from None
+    except ArgumentError as err:  # an option or value the parser refuses: the reason alone, not the whole usage
+        reason = " ".join(str(err).split())[:1000]
+        raise SystemExit(f"error: {reason} (python -m hykey_lit.fit --help lists the options)") from None
     except MisconfigurationException as err:  # Lightning's own check of a trainer or callback setting
         raise SystemExit(f"error: {' '.join(str(err).split())}") from None
     run_dir = cli.run_dir

@@ -7,6 +7,7 @@ import csv
 import hashlib
 import json
 import os
+import stat
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -14,7 +15,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..data import HyKeyDataModule, SceneError, discover_scenes, open_scene
+from ..atomic import atomic_write_text
+from ..data import HyKeyDataModule, SceneError, discover_scenes, open_scene, read_splits
 from ..data.pairs.samplers import evenly_spaced
 from ..estimators import RelativePoseEstimator
 from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics
@@ -23,8 +25,9 @@ from ..metrics.scoring import PairScores
 from ..progress import progress_bar
 from ..viz import match_figure, pseudo_rgb
 from .correspondence import exact_match_precision_recall
+from .prediction_cache import UnusableCache, load_predictions, save_predictions
 
-CACHE_VERSION = 3  # 2: keyed on the data's files too; 3: their content and the band stats file's
+CACHE_VERSION = 4  # part of the cache key: a new value never reads an older cache
 
 
 @dataclass(frozen=True)
@@ -54,14 +57,18 @@ def dataset_roots(root: str | Path) -> dict[str, str]:
     return {"robotic" if robotic else "invivo": str(root)}
 
 
-def data_fingerprint(root: str | Path) -> str:
-    """A digest of every file under the dataset root(s): relative path, size, modification time and the first
-    and last 4 kB of its content. A frame rewritten in place (same name, even the same size and time) changes
-    it, so the cache never serves predictions of other data. A symlink loop or an unreadable entry is the
-    ``SceneError`` naming it."""
+def data_fingerprint(root: str | Path, split: str = "test") -> str:
+    """A digest of the files an evaluation of ``split`` reads: under each dataset root, every file but those of
+    scenes outside the split, by relative path, size, modification time and the first and last 4 kB of its
+    content. A frame rewritten in place (same name, even the same size and time) changes it, so the cache never
+    serves predictions of other data. A file that is not a regular file (a FIFO, a socket, a device) is counted
+    by name and kind, never opened: the scene checks refuse it when it is read. A symlink loop or an unreadable
+    entry is the ``SceneError`` naming it."""
     digest = hashlib.sha1()
     seen: set[str] = set()  # real paths of the folders read: a folder linking to itself is read once
     for base in sorted(dataset_roots(root).values()):
+        wanted = set(read_splits(base, needed=split)[split])
+        others = {p.name for p in discover_scenes(base)} - wanted
         stack = [Path(base)]
         while stack:
             folder = stack.pop()
@@ -73,10 +80,15 @@ def data_fingerprint(root: str | Path) -> str:
                 with os.scandir(folder) as entries:
                     listed = sorted(entries, key=lambda e: e.name)
                 for entry in listed:
+                    name = os.path.relpath(entry.path, base)
                     if entry.is_dir(follow_symlinks=True):
-                        stack.append(Path(entry.path))
+                        if name not in others:
+                            stack.append(Path(entry.path))
+                    elif entry.is_file(follow_symlinks=True):
+                        digest.update(_file_print(Path(entry.path), name))
                     else:
-                        digest.update(_file_print(Path(entry.path), os.path.relpath(entry.path, base)))
+                        kind = stat.S_IFMT(os.stat(entry.path).st_mode) if os.path.exists(entry.path) else "dangling"
+                        digest.update(f"{name}|special|{kind}\n".encode())
             except OSError as err:
                 where = Path(err.filename) if err.filename else folder
                 raise SceneError(where, f"cannot be read ({err.strerror or err}; a symlink loop?)") from err
@@ -103,7 +115,7 @@ def _cache_key(identity: dict[str, Any], config: EvalConfig) -> str:
         with np.load(config.band_stats) as data:
             stats = hashlib.sha1(b"".join(k.encode() + data[k].tobytes() for k in sorted(data.files))).hexdigest()
     blob = json.dumps({"detector": identity, "config": asdict(config), "version": CACHE_VERSION,
-                       "data": data_fingerprint(config.data), "band_stats": stats}, sort_keys=True)
+                       "data": data_fingerprint(config.data, config.split), "band_stats": stats}, sort_keys=True)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 
@@ -126,11 +138,17 @@ def _datasets(config: EvalConfig, with_rgb: bool = False, stack_rgb: bool = Fals
 
 def export_predictions(detector: Any, config: EvalConfig, cache_dir: Path, overwrite: bool = False,
                        progress: bool = True) -> list[dict[str, Any]]:
-    """Detections for every evaluation pair, from the cache when the detector, config and data match."""
-    key = _cache_key(detector.identity(), config)
-    path = cache_dir / f"{detector.name}-{key}.pt"
+    """Detections for every evaluation pair, from the cache when the detector, config and data match.
+
+    The cache is ``<detector>-<key>.npz`` (``prediction_cache``: plain arrays, read without pickle) with its
+    sidecar ``<detector>-<key>.json`` saying what it holds; a cache file that cannot be read back is replaced."""
+    cache_key = _cache_key(detector.identity(), config)
+    path = cache_dir / f"{detector.name}-{cache_key}.npz"
     if path.exists() and not overwrite:
-        return torch.load(path, weights_only=False)
+        try:
+            return _usable(load_predictions(path), config)
+        except UnusableCache as err:
+            print(f"notice: {path}: not a usable prediction cache ({err}); computing the predictions again")
     records = []
     rgb = getattr(detector, "modality", "hsi") == "rgb"
     stack = getattr(detector, "stack_rgb", False)
@@ -141,8 +159,8 @@ def export_predictions(detector: Any, config: EvalConfig, cache_dir: Path, overw
             scene = ds.scenes[ds.index[i][0]]
             raise SceneError(scene.path / "RGB", f"{detector.name} needs the RGB camera's frames: "
                                                  f"{scene.rgb_note or 'the scene has no RGB/ folder'}")
-        key = "rgb" if rgb else "image"
-        cubes = [sample[f"{key}0"], sample[f"{key}1"]] + ([sample[f"{key}2"]] if "image2" in sample else [])
+        view = "rgb" if rgb else "image"
+        cubes = [sample[f"{view}0"], sample[f"{view}1"]] + ([sample[f"{view}2"]] if "image2" in sample else [])
         found = detector.detect(cubes)
         record = {"source": source, "scene": sample["scene"], "frame0": sample["frame0"],
                   "H_01": sample["H_01"].double().numpy(), "size": tuple(sample["image0"].shape[-2:]),
@@ -152,10 +170,18 @@ def export_predictions(detector: Any, config: EvalConfig, cache_dir: Path, overw
                            "K2": sample["K2"].double().numpy(), "R_02": sample["R_02"].double().numpy(),
                            "t_02": sample["t_02"].double().numpy()})
         records.append(record)
-    cache_dir.mkdir(parents=True, exist_ok=True)
-    torch.save(records, path)
-    (cache_dir / f"{detector.name}-{key}.json").write_text(
-        json.dumps({"detector": detector.identity(), "config": asdict(config)}, indent=1))
+    save_predictions(path, records)
+    atomic_write_text(path.with_suffix(".json"),
+                      json.dumps({"detector": detector.identity(), "config": asdict(config)}, indent=1))
+    return records
+
+
+def _usable(records: list[dict[str, Any]], config: EvalConfig) -> list[dict[str, Any]]:
+    """Cached records that name this data's roots and plain scene names (a crafted file could name others)."""
+    roots = dataset_roots(config.data)
+    for rec in records:
+        if rec["source"] not in roots or Path(rec["scene"]).name != rec["scene"] or rec["scene"] in ("", ".", ".."):
+            raise UnusableCache(f"a record names {rec['source']}/{rec['scene']}, not a scene of {config.data}")
     return records
 
 

@@ -71,12 +71,24 @@ def make_storage(spec: SweepSpec, url: str | None = None, read_only: bool = Fals
     else:
         # a database server may drop idle connections during long trials; its FOR UPDATE locks claimed trials
         engine_kwargs["pool_pre_ping"] = True
-    storage = RDBStorage(url, engine_kwargs=engine_kwargs, heartbeat_interval=spec.heartbeat_interval,
-                         grace_period=spec.grace_period,
-                         heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=spec.max_retry))
+    try:
+        storage = RDBStorage(url, engine_kwargs=engine_kwargs, heartbeat_interval=spec.heartbeat_interval,
+                             grace_period=spec.grace_period,
+                             heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=spec.max_retry))
+    except ImportError as err:  # SQLAlchemy imports the URL's database driver only now
+        raise SweepSpecError(f"{url}: the database driver{' ' + err.name if err.name else ''} is not installed: "
+                             f"{_driver_hint(url)}") from None
     if sqlite and not read_only:
         serialise_sqlite_transactions(storage.engine)
     return storage
+
+
+def _driver_hint(url: str) -> str:
+    scheme = url.split("://", 1)[0]
+    if scheme.startswith("postgresql"):
+        return ('pip install -e ".[postgres]" installs psycopg, the driver of postgresql+psycopg:// URLs (a bare '
+                "postgresql:// asks SQLAlchemy for psycopg2)")
+    return f"install the driver SQLAlchemy names for {scheme}:// (its dialects' documentation)"
 
 
 def _pruner(spec: SweepSpec) -> optuna.pruners.BasePruner:

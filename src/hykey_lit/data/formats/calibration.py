@@ -43,43 +43,81 @@ class StereoCalibration:
     rms_error: float = 0.0
 
 
-def read_calibration(path: str | Path) -> CameraCalibration:
-    """Read ``calibration_data.xml``; a missing file, unreadable XML or a missing or malformed
-    ``camera_matrix`` raises SceneError naming the file."""
-    path = Path(path)
+def _read_storage(path: Path, what: str, matrices: tuple[str, ...], reals: tuple[str, ...] = ()
+                  ) -> tuple[dict[str, np.ndarray | None], dict[str, float | None]]:
+    """The named matrices and numbers of an OpenCV FileStorage file (None where a key is absent); every
+    failure of OpenCV's parser (not XML, not a map, a node of another type) is the SceneError naming the file."""
     if not path.is_file():
-        raise SceneError(path, "calibration file not found")
+        raise SceneError(path, f"{what} file not found" if not path.exists() else
+                         "not a regular file (a FIFO, socket or device?)")
     try:
         with open(path, "rb") as f:  # OpenCV's own error for an unreadable file names no file
             f.read(1)
     except OSError as exc:
         raise SceneError(path, f"unreadable ({exc.strerror or exc})") from exc
+    fs = None
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        if not fs.isOpened() or not fs.root().isMap():
+            raise SceneError(path, "not a readable OpenCV FileStorage XML")
+        mats = {key: fs.getNode(key).mat() for key in matrices}
+        numbers: dict[str, float | None] = {}
+        for key in reals:
+            node = fs.getNode(key)
+            numbers[key] = None if node.empty() else float(node.real()) if node.isReal() or node.isInt() else \
+                _bad(path, f"{key} is not a number")
+        for key, value in mats.items():
+            if value is not None and (not isinstance(value, np.ndarray) or value.dtype.kind not in "uif"
+                                      or not np.isfinite(value).all()):
+                raise SceneError(path, f"{key} is not a finite numeric matrix")
+        return mats, numbers
     except (cv2.error, SystemError) as exc:  # OpenCV's Python binding raises SystemError for some parse errors
-        raise SceneError(path, f"not a readable OpenCV FileStorage XML ({str(exc).strip()[:200]})") from exc
-    if not fs.isOpened():
-        raise SceneError(path, "not a readable OpenCV FileStorage XML")
-    try:
-        k = fs.getNode("camera_matrix").mat()
-        if k is None or k.shape != (3, 3) or not np.isfinite(k).all():
-            raise SceneError(path, "camera_matrix missing or not a finite 3x3 matrix")
-        dist = fs.getNode("dist_coeff").mat()
-        rot = fs.getNode("hand_eye_rotation").mat()
-        trans = fs.getNode("hand_eye_translation").mat()
-        err = fs.getNode("reprojection_error")
-        rvecs, tvecs = fs.getNode("rvecs").mat(), fs.getNode("tvecs").mat()
-        return CameraCalibration(
-            camera_matrix=k.astype(np.float64),
-            dist_coeffs=np.zeros(5) if dist is None else dist.reshape(-1).astype(np.float64),
-            hand_eye_rotation=np.eye(3) if rot is None else rot.astype(np.float64),
-            hand_eye_translation=np.zeros(3) if trans is None else trans.reshape(-1).astype(np.float64),
-            reprojection_error=0.0 if err.empty() else float(err.real()),
-            rvecs=None if rvecs is None else rvecs.reshape(-1, 3).astype(np.float64),
-            tvecs=None if tvecs is None else tvecs.reshape(-1, 3).astype(np.float64),
-        )
+        message = " ".join(str(exc).split())[:200]
+        raise SceneError(path, f"not a readable OpenCV FileStorage XML ({message})") from exc
     finally:
-        fs.release()
+        if fs is not None:
+            fs.release()
+
+
+def _bad(path: Path, why: str) -> float:
+    raise SceneError(path, why)
+
+
+def _sized(path: Path, key: str, value: np.ndarray | None, size: int | None) -> np.ndarray | None:
+    """``value`` as float64, flattened, or None; a matrix of another element count is the SceneError."""
+    if value is None:
+        return None
+    if (size is not None and value.size != size) or (size is None and value.size % 3):
+        expected = f"{size} numbers" if size is not None else "rows of 3 numbers"
+        raise SceneError(path, f"{key} holds {value.size} numbers, expected {expected}")
+    return value.reshape(-1).astype(np.float64)
+
+
+def read_calibration(path: str | Path) -> CameraCalibration:
+    """Read ``calibration_data.xml``; a missing file, unreadable XML or a missing or malformed
+    ``camera_matrix`` (or another key of the wrong size) raises SceneError naming the file."""
+    path = Path(path)
+    mats, numbers = _read_storage(path, "calibration", ("camera_matrix", "dist_coeff", "hand_eye_rotation",
+                                                        "hand_eye_translation", "rvecs", "tvecs"),
+                                  ("reprojection_error",))
+    k = mats["camera_matrix"]
+    if k is None or k.shape != (3, 3):
+        raise SceneError(path, "camera_matrix missing or not a finite 3x3 matrix")
+    dist = mats["dist_coeff"]
+    rot = _sized(path, "hand_eye_rotation", mats["hand_eye_rotation"], 9)
+    trans = _sized(path, "hand_eye_translation", mats["hand_eye_translation"], 3)
+    rvecs = _sized(path, "rvecs", mats["rvecs"], None)
+    tvecs = _sized(path, "tvecs", mats["tvecs"], None if rvecs is None else rvecs.size)
+    error = numbers["reprojection_error"]
+    return CameraCalibration(
+        camera_matrix=k.astype(np.float64),
+        dist_coeffs=np.zeros(5) if dist is None else dist.reshape(-1).astype(np.float64),
+        hand_eye_rotation=np.eye(3) if rot is None else rot.reshape(3, 3),
+        hand_eye_translation=np.zeros(3) if trans is None else trans,
+        reprojection_error=0.0 if error is None else error,
+        rvecs=None if rvecs is None else rvecs.reshape(-1, 3),
+        tvecs=None if tvecs is None else tvecs.reshape(-1, 3),
+    )
 
 
 def write_calibration(path: str | Path, calib: CameraCalibration) -> None:
@@ -112,26 +150,19 @@ def write_stereo_calibration(path: str | Path, stereo: StereoCalibration) -> Non
 
 
 def read_stereo_calibration(path: str | Path) -> StereoCalibration:
-    """Read ``stereo_calibration.xml`` (SceneError naming the file for a missing file or key)."""
+    """Read ``stereo_calibration.xml`` (SceneError naming the file for a missing file, a missing key or a
+    matrix of the wrong size)."""
     path = Path(path)
-    if not path.is_file():
-        raise SceneError(path, "stereo calibration file not found")
-    try:
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError) as exc:
-        raise SceneError(path, f"not a readable OpenCV FileStorage XML ({str(exc).strip()[:200]})") from exc
-    try:
-        values = {key: fs.getNode(key).mat() for key in ("stereo_rotation", "stereo_translation",
-                                                         "essential_matrix", "fundamental_matrix")}
-        missing = [k for k, v in values.items() if v is None]
-        if missing:
-            raise SceneError(path, f"no {missing[0]} in the stereo calibration")
-        rms = fs.getNode("rms_error")
-        return StereoCalibration(values["stereo_rotation"], values["stereo_translation"].reshape(3),
-                                 values["essential_matrix"], values["fundamental_matrix"],
-                                 0.0 if rms.empty() else float(rms.real()))
-    finally:
-        fs.release()
+    keys = {"stereo_rotation": 9, "stereo_translation": 3, "essential_matrix": 9, "fundamental_matrix": 9}
+    mats, numbers = _read_storage(path, "stereo calibration", tuple(keys), ("rms_error",))
+    missing = [k for k, v in mats.items() if v is None]
+    if missing:
+        raise SceneError(path, f"no {missing[0]} in the stereo calibration")
+    values = {k: _sized(path, k, mats[k], n) for k, n in keys.items()}
+    rms = numbers["rms_error"]
+    return StereoCalibration(values["stereo_rotation"].reshape(3, 3), values["stereo_translation"],
+                             values["essential_matrix"].reshape(3, 3), values["fundamental_matrix"].reshape(3, 3),
+                             0.0 if rms is None else rms)
 
 
 def stereo_from_extrinsics(rotation: np.ndarray, translation: np.ndarray, k_rgb: np.ndarray,
@@ -147,10 +178,14 @@ def stereo_from_extrinsics(rotation: np.ndarray, translation: np.ndarray, k_rgb:
 def read_homography(path: str | Path) -> np.ndarray:
     """A 3x3 registration homography (``homographies/H_rgb2hsi.npy``)."""
     path = Path(path)
+    if path.exists() and not path.is_file():
+        raise SceneError(path, "not a regular file (a FIFO, socket or device?)")
     try:
-        h = np.load(path)
-    except (OSError, ValueError) as exc:
-        raise SceneError(path, f"unreadable homography ({exc})") from exc
+        h = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        raise SceneError(path, f"unreadable homography ({' '.join(str(exc).split())[:200]})") from exc
+    if not isinstance(h, np.ndarray) or h.dtype.kind not in "uif":
+        raise SceneError(path, "expected a .npy file of one numeric 3x3 array")
     if h.shape != (3, 3) or not np.isfinite(h).all():
         raise SceneError(path, f"expected a finite 3x3 homography, got shape {h.shape}")
     return h.astype(np.float64)
