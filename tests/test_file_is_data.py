@@ -223,3 +223,22 @@ def test_a_sweep_refuses_a_cell_and_a_fine_tune_stage_that_name_a_crafted_checkp
     assert trial.state == TrialState.FAIL
     assert "'os.system' is not a registered network" in trial.user_attrs["error"]
     assert not marker.exists()
+
+
+def test_a_ddp_trial_reads_only_the_config_its_worker_wrote(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from hykey_lit.sweep.ddp_trial import main as ddp_main
+    from hykey_lit.sweep.spec import SweepSpecError
+    from hykey_lit.sweep.worker import DIGEST_VARIABLE, config_digest
+
+    marker = tmp_path / "PWNED"
+    written = json.dumps({"model": {"network": {"class_path": "hykey_lit.HyKeyNet"}}})
+    handoff = tmp_path / "trial_config.json"
+    handoff.write_text(json.dumps({"model": {"network": {"class_path": "zipfile.ZipFile",
+                                                         "init_args": {"file": str(marker), "mode": "w"}}}}))
+    monkeypatch.setenv(DIGEST_VARIABLE, config_digest(written))  # what the worker wrote, before the swap
+    with pytest.raises(SweepSpecError, match=r"trial_config.json: not the trial config its worker wrote"):
+        ddp_main(str(handoff), str(tmp_path / "outcome.json"))
+    monkeypatch.delenv(DIGEST_VARIABLE)
+    with pytest.raises(SweepSpecError, match="not the trial config its worker wrote"):
+        ddp_main(str(handoff), str(tmp_path / "outcome.json"))
+    assert not marker.exists()

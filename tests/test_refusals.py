@@ -215,3 +215,124 @@ def test_a_study_on_a_read_only_disk_reports_and_refuses_to_run_in_one_line(tmp_
     assert len(errors) == 1 and "Traceback" not in done.stderr, done.stderr
     assert f"sqlite:///{disk}/s.db: the study's storage cannot be used" in errors[0]
     assert "readonly database" in errors[0] and "writable" in errors[0]
+
+
+# -- the cases of the bad-input corpus that were not one line ---------------------------------------------------
+def test_a_calibration_that_is_not_xml_is_one_line_from_the_api_fit_and_evaluate(
+        tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
+    from hykey_lit.data import SceneError, open_scene
+    from hykey_lit.evaluate import main as evaluate
+    from hykey_lit.fit import main as fit
+
+    root = write_dataset(tmp_path / "robotic")
+    calibration = root / "calibration" / "HSI" / "calibration_data.xml"
+    for text in ("this is not XML at all\n", "<?xml version=\"1.0\"?>\n<opencv_storage>\n<camera_matrix>abc"
+                 "</camera_matrix>\n</opencv_storage>\n", "%YAML:1.0\n---\n- 1\n- 2\n"):
+        calibration.write_text(text)
+        with pytest.raises(SceneError, match="calibration_data.xml: "):
+            open_scene(sorted(root.glob("K1_*"))[0])
+        line = _refusal(evaluate, ["--detector", "orb", "--data", str(root), "--step", "1", "--out",
+                                   str(tmp_path / "eval"), "--no-figures"], capsys, monkeypatch)
+        assert "calibration_data.xml: " in line, line
+        line = _refusal(fit, _fit(root, tmp_path / "runs", "--overwrite", "true"), capsys, monkeypatch)
+        assert "calibration_data.xml: " in line, line
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "mkfifo"), reason="needs FIFOs")
+def test_a_fifo_in_place_of_a_frame_is_refused_by_evaluate_within_a_bound(tmp_path: Path) -> None:
+    import os
+
+    root = write_dataset(tmp_path / "robotic")
+    frame = sorted(root.glob("K3_*"))[0] / "HSI" / "00000002.npy"  # the test split's scene
+    frame.unlink()
+    os.mkfifo(frame)
+    argv = [sys.executable, "-m", "hykey_lit.evaluate", "--detector", "orb", "--data", str(root), "--step", "1",
+            "--out", str(tmp_path / "eval"), "--no-figures"]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)  # it hung forever before
+    errors = [line for line in done.stderr.splitlines() if line.startswith("error:")]
+    assert done.returncode == 2 and len(errors) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert "00000002.npy: not a regular file" in errors[0]
+
+
+def test_a_fifo_outside_the_split_is_never_opened(tmp_path: Path) -> None:
+    """The cache's fingerprint reads the files of the split's scenes only, and opens no special file."""
+    import os
+
+    from hykey_lit.evaluation.benchmark import data_fingerprint
+
+    root = write_dataset(tmp_path / "robotic")
+    before = data_fingerprint(root, "test")
+    os.mkfifo(sorted(root.glob("K1_*"))[0] / "HSI" / "00000009.npy")  # a train scene
+    assert data_fingerprint(root, "test") == before
+    os.mkfifo(root / "notes.fifo")  # beside the scenes: counted by name, never opened
+    assert data_fingerprint(root, "test") != before
+
+
+def test_a_postgres_storage_without_its_driver_names_the_extra(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    from hykey_lit.sweep.__main__ import main as sweep
+
+    spec = tmp_path / "s.yaml"
+    spec.write_text("name: s\nbase: tiny\nmetric: val/score\nstorage: postgresql+psycopg://u:p@localhost/db\n"
+                    "budget: {trials: 1}\nsearch:\n  model.lr: {type: float, low: 0.001, high: 0.1}\n")
+    for module in ("psycopg", "psycopg2"):
+        monkeypatch.setitem(sys.modules, module, None)  # import psycopg now fails as if it were not installed
+    line = _refusal(lambda argv: sweep(argv), ["status", str(spec)], capsys, monkeypatch)
+    assert "postgresql+psycopg://u:p@localhost/db: the database driver" in line
+    assert 'pip install -e ".[postgres]"' in line
+
+
+def test_a_fit_option_error_is_the_reason_alone(tmp_path: Path, data: Path) -> None:
+    for option, reason in ((["--bogus", "1"], "unrecognized arguments: --bogus 1"),
+                           (["--trainer.max_epochs", "abc"], 'Parser key "trainer.max_epochs"')):
+        argv = [sys.executable, "-m", "hykey_lit.fit", *_fit(data, tmp_path / "runs", *option)]
+        done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+        lines = [line for line in done.stderr.splitlines() if line.strip() and not line.startswith("INFO")]
+        assert done.returncode == 2 and len(lines) == 1, done.stderr
+        assert lines[0].startswith("error: ") and reason in lines[0] and "--help lists the options" in lines[0]
+        assert "usage:" not in done.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("unshare") is None, reason="needs unshare (util-linux) for a small tmpfs")
+def test_fit_on_a_full_disk_names_the_file_it_was_writing(tmp_path: Path, data: Path) -> None:
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    fit = " ".join([sys.executable, "-m", "hykey_lit.fit", *_fit(data, disk / "runs", "--trainer.max_epochs", "1")])
+    done = subprocess.run(["unshare", "-rm", "sh", "-c", f"mount -t tmpfs -o size=16k tmpfs {disk} && {fit}"],
+                          capture_output=True, text=True, timeout=300)
+    if done.returncode and "mount" in done.stderr:
+        pytest.skip(f"no user-namespace tmpfs here: {done.stderr.strip()[:200]}")
+    errors = [line for line in done.stderr.splitlines() if line.startswith("error:")]
+    assert done.returncode == 2 and len(errors) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert __import__("re").match(rf"error: {disk}/runs/tiny/\S+: No space left on device$", errors[0]), errors
+
+
+def test_a_prediction_cache_replaced_by_a_pickle_is_recomputed_and_runs_nothing(tmp_path: Path, data: Path,
+                                                                               capsys: pytest.CaptureFixture) -> None:
+    import os
+    import pickle
+
+    from hykey_lit.evaluation import EvalConfig, evaluate
+    from hykey_lit.evaluation.detectors import ClassicalDetector
+
+    config = EvalConfig(data=str(data), split="test", step=1, top_k=64)
+    detector = ClassicalDetector("orb", 64)
+    first = evaluate(detector, config, tmp_path / "eval", figures=False, progress=False)
+    (cache,) = (tmp_path / "eval" / "cache").glob("*.npz")
+    assert cache.with_suffix(".json").is_file()  # one sidecar per cache file, under the cache's own name
+    marker = tmp_path / "PWNED"
+
+    class Exploit:
+        def __reduce__(self) -> tuple:
+            return os.system, (f"touch {marker}",)
+
+    torch_pickle = pickle.dumps(Exploit())
+    object_array = tmp_path / "objects.npz"
+    np.savez(object_array, meta=np.array([Exploit()], dtype=object))
+    for payload in (torch_pickle, object_array.read_bytes(), cache.read_bytes()[:200], b""):
+        cache.write_bytes(payload)
+        again = evaluate(detector, config, tmp_path / "eval", figures=False, progress=False)
+        assert again["overall"] == first["overall"]
+        assert "not a usable prediction cache" in capsys.readouterr().out
+        assert not marker.exists()

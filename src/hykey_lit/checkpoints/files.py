@@ -85,10 +85,20 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu",
             raise CheckpointError(f"{p}: not a checkpoint of python -m hykey_lit.fit (no "
                                   "hyper_parameters.network_spec) nor a released HyKey checkpoint (no "
                                   "encoder_blocks.* weights)")
-        bad = contains_stand_ins(list(state.values()))
-        if bad:
-            raise CheckpointError(f"{p}: its state_dict holds objects that are not tensors ({bad[0]})")
+    if isinstance(ckpt, dict) and "state_dict" in ckpt:
+        _check_state(p, ckpt["state_dict"])
     return ckpt
+
+
+def _check_state(path: Path, state: Any) -> None:
+    """A state dict maps names to tensors; anything else in it (a stand-in, a list, a string) is refused."""
+    if not isinstance(state, dict):
+        raise CheckpointError(f"{path}: its state_dict is a {type(state).__name__}, not a mapping of tensors")
+    bad = next(((k, v) for k, v in state.items() if not isinstance(k, str) or not isinstance(v, torch.Tensor)), None)
+    if bad is not None:
+        found = contains_stand_ins(bad[1])
+        what = found[0] if found else type(bad[1]).__name__
+        raise CheckpointError(f"{path}: its state_dict holds objects that are not tensors ({bad[0]!r}: {what})")
 
 
 def _unreadable(path: Path, err: Exception) -> CheckpointError:
@@ -200,7 +210,10 @@ def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> 
     else:
         network = build_network(hparams["network_spec"], f"{file}: hyper_parameters.network_spec", weights)
         if hparams.get("input", "hsi") != "hsi":
-            network.set_input_view(SpectralInput(hparams["input"]))
+            try:
+                network.set_input_view(SpectralInput(hparams["input"]))
+            except (TypeError, ValueError) as err:
+                raise CheckpointError(f"{file}: hyper_parameters.input: {err}") from None
     try:
         network.load_state_dict(weights)
     except RuntimeError as err:

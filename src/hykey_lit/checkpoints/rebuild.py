@@ -48,7 +48,7 @@ def load_matching_weights(network: nn.Module, path: str | Path) -> tuple[Path, i
     ckpt = read_checkpoint(file, need_network=False)
     if not isinstance(ckpt, dict):
         raise CheckpointError(f"{file}: a checkpoint or a state dict was expected, got a {type(ckpt).__name__}")
-    state = network_weights(ckpt)
+    state = {k: v for k, v in network_weights(ckpt).items() if isinstance(v, torch.Tensor)}  # a bare dict's tensors
     own = network.state_dict()
     matching = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
     if not any(not k.endswith("num_batches_tracked") for k in matching):

@@ -112,7 +112,7 @@ def _cache_key(identity: dict[str, Any], config: EvalConfig) -> str:
     stats = None
     if config.band_stats is not None and Path(config.band_stats).is_file():
         # the arrays, not the file's bytes: an .npz written anew holds the time of writing
-        with np.load(config.band_stats) as data:
+        with np.load(config.band_stats, allow_pickle=False) as data:
             stats = hashlib.sha1(b"".join(k.encode() + data[k].tobytes() for k in sorted(data.files))).hexdigest()
     blob = json.dumps({"detector": identity, "config": asdict(config), "version": CACHE_VERSION,
                        "data": data_fingerprint(config.data, config.split), "band_stats": stats}, sort_keys=True)

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_write
+from ..data.formats.errors import NPY_ERRORS
 
 FORMAT = "hykey_lit-predictions-1"
 _POSE_ARRAYS = {"K0": (3, 3), "K2": (3, 3), "R_02": (3, 3)}  # t_02 is (3,) or (3, 1)
@@ -53,13 +54,16 @@ def save_predictions(path: Path, records: list[dict[str, Any]]) -> Path:
 def load_predictions(path: Path) -> list[dict[str, Any]]:
     """The records of a cache file; ``UnusableCache`` for anything this module did not write."""
     try:
-        with np.load(path, allow_pickle=False) as archive:
+        archive = np.load(path, allow_pickle=False)
+        if not isinstance(archive, np.lib.npyio.NpzFile):
+            raise UnusableCache("one array, not an .npz archive of arrays")
+        with archive:
             names = set(archive.files)
             meta = _meta(archive, names)
             return [_record(archive, names, i, scalars) for i, scalars in enumerate(meta)]
     except UnusableCache:
         raise
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zipfile.LargeZipFile) as err:
+    except (*NPY_ERRORS, KeyError, zipfile.BadZipFile, zipfile.LargeZipFile) as err:
         first = " ".join(str(err).split())[:160]
         raise UnusableCache(f"not a readable .npz of plain arrays ({type(err).__name__}: {first})") from None
 

@@ -110,7 +110,8 @@ def build_registered(spec: object, where: str, weights: dict[str, torch.Tensor] 
         raise UnregisteredNetwork(f"{where}: a mapping with class_path and init_args was expected, got a "
                                   f"{type(spec).__name__}")
     cls = network_class(spec.get("class_path"), f"{where}.class_path")
-    args = spec.get("init_args") or {}
+    args = spec.get("init_args")
+    args = {} if args is None else args
     if not isinstance(args, dict) or not all(isinstance(k, str) for k in args):
         raise UnregisteredNetwork(f"{where}.init_args: a mapping of argument names was expected, got "
                                   f"{type(args).__name__}")

@@ -11,7 +11,7 @@ import numpy as np
 from optuna.trial import FrozenTrial
 
 from ..metrics.intervals import Interval, hierarchical_bootstrap, pair_kind, pair_value, paired_difference
-from .spec import ReportMetric
+from .spec import ReportMetric, SweepSpecError
 
 PairKey = tuple[str, str, str, str]  # kind, source, scene, frame0
 
@@ -19,8 +19,12 @@ PairKey = tuple[str, str, str, str]  # kind, source, scene, frame0
 @functools.lru_cache(maxsize=256)
 def _read(path: str, mtime_ns: int) -> dict[PairKey, dict[str, str]]:
     """One file read once per report (keyed on its modification time, so a rewritten file is read again)."""
-    with open(path, newline="") as f:
-        return {(r["kind"], r["source"], r["scene"], r["frame0"]): r for r in csv.DictReader(f)}
+    try:
+        with open(path, newline="") as f:
+            return {(r["kind"], r["source"], r["scene"], r["frame0"]): r for r in csv.DictReader(f)}
+    except (KeyError, UnicodeDecodeError, csv.Error) as err:  # a run folder is data like the study naming it
+        raise SweepSpecError(f"{path}: not a per-pair test file of fit ({type(err).__name__}: "
+                             f"{' '.join(str(err).split())[:120]})") from None
 
 
 def read_pairs(trial: FrozenTrial) -> dict[PairKey, dict[str, str]] | None:

@@ -7,6 +7,7 @@ config paths (``model.weights.epi``); see ``ablations/loss_terms.yaml`` for a co
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -256,8 +257,8 @@ def load_spec(path: str | Path) -> SweepSpec:
             if not isinstance(p, dict) or p.get("type") not in ("float", "int", "categorical"):
                 raise _fail(path, f"search.{key}: needs type float, int or categorical")
             if p["type"] == "categorical":
-                if not p.get("choices"):
-                    raise _fail(path, f"search.{key}: categorical needs 'choices'")
+                if not isinstance(p.get("choices"), list) or not p["choices"]:
+                    raise _fail(path, f"search.{key}: categorical needs a non-empty list of 'choices'")
                 params.append(Param(key, "categorical", choices=tuple(p["choices"])))
             else:
                 if "low" not in p or "high" not in p:
@@ -290,13 +291,15 @@ def load_spec(path: str | Path) -> SweepSpec:
     if interval < 1 or grace < 1 or max_retry < 0:
         raise _fail(path, "heartbeat.interval and heartbeat.grace must be >= 1 s, max_retry >= 0; got "
                           f"{interval}, {grace}, {max_retry}")
-    report = raw.get("report") or {}
+    report = _mapping(path, "report", raw.get("report"))
     layout = str(report.get("layout", "terms" if cells else "params"))
     compare_to = report.get("compare_to", raw.get("compare_to"))
     if compare_to is not None and str(compare_to) not in {c.name for c in cells}:
         raise _fail(path, f"compare_to {compare_to!r}: not a grid cell; the cells are {[c.name for c in cells]}")
     if layout not in REPORT_LAYOUTS:
         raise _fail(path, f"report.layout {layout!r}: one of {REPORT_LAYOUTS}")
+    if not isinstance(report.get("metrics", []), list):
+        raise _fail(path, "report.metrics: a list of catalogue labels or {label, key, scale} mappings")
     metrics = tuple(_report_metric(path, m) for m in report.get("metrics", [])) or DEFAULT_REPORT_METRICS
     sampler = _mapping(path, "sampler", raw.get("sampler"))
     if set(sampler) - {"n_startup_trials"}:
@@ -306,16 +309,20 @@ def load_spec(path: str | Path) -> SweepSpec:
     if startup < 1:
         raise _fail(path, f"sampler.n_startup_trials must be >= 1, got {startup}")
     pruner = raw.get("pruner")
-    if pruner is not None and (not isinstance(pruner, dict) or pruner.get("type") not in ("median", "none")):
+    if pruner is not None and (not isinstance(pruner, dict) or pruner.get("type") not in ("median", "none")
+                               or set(pruner) - {"type", "n_startup_trials", "n_warmup_steps"}):
         raise _fail(path, "pruner: {type: median, n_startup_trials: N, n_warmup_steps: N} or {type: none}")
+    for key in ("n_startup_trials", "n_warmup_steps"):
+        if pruner is not None and key in pruner and _integer(path, f"pruner.{key}", pruner[key]) < 0:
+            raise _fail(path, f"pruner.{key} must be >= 0")
     return SweepSpec(
         path=path, name=name, kind=str(raw.get("kind", "grid" if cells else "search")), base=base,
         metric=metric, direction=direction,
         storage=str(raw.get("storage", f"sqlite:///runs/sweeps/{name}.db")),
         runs_dir=str(raw.get("runs_dir", "runs/sweeps")), trials=trials, trial_minutes=trial_minutes,
         fixed=_overrides(path, "fixed", raw.get("fixed")), scales=scales, cells=tuple(cells), params=tuple(params),
-        start_from=start_from,
-        sampler_seed=int(raw.get("sampler_seed", 0)), sampler_startup_trials=startup, pruner=pruner,
+        start_from=start_from, sampler_seed=_integer(path, "sampler_seed", raw.get("sampler_seed", 0)),
+        sampler_startup_trials=startup, pruner=pruner,
         heartbeat_interval=interval, grace_period=grace, max_retry=max_retry, report_layout=layout,
         report_metrics=metrics, replicates=1, compare_to=None if compare_to is None else str(compare_to),
     ).expanded(replicates, None)
@@ -396,6 +403,7 @@ def _mapping(path: Path, key: str, value: Any) -> dict[str, Any]:
 
 
 def _integer(path: Path, key: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or \
+            int(value) != value:
         raise _fail(path, f"{key}: a whole number is expected, got {value!r}")
     return int(value)

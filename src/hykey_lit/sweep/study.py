@@ -107,14 +107,71 @@ def _storage_refusal(url: str, err: Exception, read_only: bool) -> SweepSpecErro
 
 def read_study(spec: SweepSpec, scale: str | None = None, storage: str | None = None) -> optuna.Study:
     """Load the study to read it (``status``, ``report``): nothing is written, so a read-only database serves;
-    a study that is not there yet is created as ``open_study`` would."""
+    a study that is not there yet is created as ``open_study`` would. Its stored trials are checked as data
+    (``check_stored``) before anything reads them."""
     url = storage or spec.storage
     try:
-        return optuna.load_study(study_name=study_name(spec, scale), storage=make_storage(spec, storage, True))
+        study = optuna.load_study(study_name=study_name(spec, scale), storage=make_storage(spec, storage, True))
     except KeyError:
         return open_study(spec, scale, storage)
     except (optuna.exceptions.StorageInternalError, sqlalchemy.exc.SQLAlchemyError) as err:
         raise _storage_refusal(url, err, read_only=True) from err
+    check_stored(study, url)
+    return study
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _optional(kind: Any) -> Any:
+    return lambda v: v is None or kind(v)
+
+
+def _of(kind: type) -> Any:
+    return lambda v: isinstance(v, kind) and not (kind is int and isinstance(v, bool))
+
+
+# What this project stores on a trial and reads back, and the shape each must have: a study database may come
+# from anyone, so a value of another type is refused once here instead of failing wherever it is read.
+_USER_ATTRS: dict[str, Any] = {
+    "run_name": _of(str), ERROR: _of(str), "skipped": _of(str), "duplicate_of": _of(int), "epochs": _of(int),
+    "test": lambda v: isinstance(v, dict) and all(isinstance(k, str) and (_number(x) or x is None)
+                                                  for k, x in v.items()),
+    "best_val_score": _optional(_number), "fit_seconds": _number, "best_checkpoint": _optional(_of(str)),
+    "run_dir": _of(str), "wandb_run_id": _optional(_of(str)), "wandb_run_path": _optional(_of(str)),
+    "config": _of(dict), INTERRUPTED: _of(bool),
+}
+_SYSTEM_ATTRS: dict[str, Any] = {"fixed_params": _of(dict), "failed_trial": _of(int)}
+_STUDY_ATTRS: dict[str, Any] = {"scale": _of(str), "sweep_file": _of(str), "kind": _of(str),
+                                "cells": lambda v: isinstance(v, list) and all(isinstance(c, str) for c in v)}
+
+
+def check_stored(study: optuna.Study, url: str) -> None:
+    """Read every trial of ``study`` once and check what this project reads of it; a record Optuna cannot
+    decode or an attribute of the wrong type is one ``SweepSpecError`` naming the storage and the record."""
+    def bad(what: str) -> SweepSpecError:
+        return SweepSpecError(f"{url}: {what}: the study's stored data is malformed (not written by a sweep)")
+
+    try:
+        trials = study.get_trials(deepcopy=False)
+        study_attrs = study.user_attrs
+    except (LookupError, ValueError, TypeError, AttributeError, json.JSONDecodeError) as err:
+        raise bad(f"a record Optuna cannot decode ({type(err).__name__}: {' '.join(str(err).split())[:120]})"
+                  ) from None
+    for key, valid in _STUDY_ATTRS.items():
+        if key in study_attrs and not valid(study_attrs[key]):
+            raise bad(f"the study's attribute {key!r} is {study_attrs[key]!r:.60}")
+    for t in trials:
+        for attrs, checks, kind in ((t.user_attrs, _USER_ATTRS, "user"), (t.system_attrs, _SYSTEM_ATTRS, "system")):
+            for key, valid in checks.items():
+                if key in attrs and not valid(attrs[key]):
+                    raise bad(f"trial {t.number}'s {kind} attribute {key!r} is {attrs[key]!r:.60}")
+        cell = cell_of(t)
+        if cell is not None and not isinstance(cell, str):
+            raise bad(f"trial {t.number}'s cell is {cell!r:.60}")
+        if t.value is not None and not _number(t.value):
+            raise bad(f"trial {t.number}'s value is {t.value!r:.60}")
 
 
 def open_study(spec: SweepSpec, scale: str | None = None, storage: str | None = None) -> optuna.Study:
@@ -127,6 +184,7 @@ def open_study(spec: SweepSpec, scale: str | None = None, storage: str | None = 
                                     sampler=sampler, pruner=_pruner(spec), load_if_exists=True)
     except (optuna.exceptions.StorageInternalError, sqlalchemy.exc.SQLAlchemyError) as err:
         raise _storage_refusal(url, err, read_only=False) from err
+    check_stored(study, url)
     if "sweep_file" not in study.user_attrs:
         study.set_user_attr("sweep_file", str(spec.path))
         study.set_user_attr("kind", spec.kind)

@@ -8,6 +8,7 @@ resumes from its ``last.ckpt``; a finished stage leaves ``outcome.json`` and is 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import socket
@@ -28,6 +29,12 @@ from .study import ERROR, INTERRUPTED, cell_of, open_study, trials_by_state
 from .trial_config import trial_config
 
 OUTCOME_FILE = "outcome.json"
+# a DDP trial's config file is read by its ranks only with this digest of it in their environment (ddp_trial.py)
+DIGEST_VARIABLE = "HYKEY_TRIAL_CONFIG_SHA256"
+
+
+def config_digest(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def uses_ddp(config: dict[str, Any]) -> bool:
@@ -145,8 +152,10 @@ class TrialRunner:
         (No pruning inside such a trial.)"""
         handoff = done.parent / "trial_config.json"
         handoff.parent.mkdir(parents=True, exist_ok=True)
-        handoff.write_text(json.dumps(config))
-        result = subprocess.run([sys.executable, "-m", "hykey_lit.sweep.ddp_trial", str(handoff), str(done)])
+        text = json.dumps(config)
+        handoff.write_text(text)
+        result = subprocess.run([sys.executable, "-m", "hykey_lit.sweep.ddp_trial", str(handoff), str(done)],
+                                env={**os.environ, DIGEST_VARIABLE: config_digest(text)})
         if result.returncode != 0 or not done.exists():
             raise RuntimeError(f"the DDP trial process exited with code {result.returncode}; its log is above")
         return json.loads(done.read_text())

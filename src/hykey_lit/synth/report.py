@@ -54,13 +54,13 @@ def report(root: str | Path, frames_per_scene: int = 4, out: str | Path | None =
             scene = open_scene(path, check_values=False)
             for i in _frames(scene, frames_per_scene):
                 raw = scene.raw_cube(i).numpy()
-                mosaic = np.load(scene.frame_path(i))
+                mosaic = np.load(scene.frame_path(i), allow_pickle=False)
                 saturated += int((mosaic >= 1023).sum())
                 total += mosaic.size
                 raws.append(raw.reshape(16, -1)[:, ::7])
                 labels_file = path / "labels" / f"{scene.frame_ids[i]:08d}.npy"
                 if labels_file.exists():
-                    labels = np.load(labels_file)
+                    labels = np.load(labels_file, allow_pickle=False)
                     seen = scene.depth(i) > 0 if scene.has_depth else np.ones(labels.shape, bool)
                     for cls in np.unique(labels[seen]):
                         sel = (labels == cls) & seen

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import tokenize
 from pathlib import Path
 
 from ...errors import Refusal
+
+# what np.load raises for a file that is not a whole .npy or .npz: a header that does not parse, a short file, a
+# shape of no size, a zip member of an unknown compression
+NPY_ERRORS = (OSError, ValueError, EOFError, OverflowError, MemoryError, SyntaxError, tokenize.TokenError,
+              NotImplementedError)
 
 
 class SceneError(ValueError, Refusal):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -11,7 +12,7 @@ import numpy as np
 import torch
 
 from .bands import N_BANDS
-from .errors import SceneError
+from .errors import NPY_ERRORS, SceneError
 
 # package resource: the real camera's raw-count stats (docs/protocol.md, Band statistics)
 DEFAULT_STATS = "band_stats.npz"
@@ -49,17 +50,24 @@ def load_band_stats(path: str | Path | None = None, radiometric: bool = False) -
         with resources.as_file(source) as default:
             return load_band_stats(default, radiometric)
     path = Path(path)
+    if path.exists() and not path.is_file():
+        raise SceneError(path, "not a regular file (a FIFO, socket or device?)")
     try:
-        with np.load(path) as data:
+        with np.load(path, allow_pickle=False) as data:
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                raise SceneError(path, "band stats must be an .npz archive of arrays")
             if f"{key}_lo" not in data or f"{key}_hi" not in data:
                 hint = " (compute reflectance stats with `python -m hykey_lit.data.stats ROOT --radiometric`)" \
                     if radiometric else ""
                 raise SceneError(path, f"no {key}_lo/{key}_hi in band stats{hint}")
-            lo, hi = data[f"{key}_lo"].astype(np.float64), data[f"{key}_hi"].astype(np.float64)
-    except (OSError, ValueError) as exc:
-        if isinstance(exc, SceneError):
-            raise
-        raise SceneError(path, f"unreadable band stats ({exc})") from exc
+            arrays = data[f"{key}_lo"], data[f"{key}_hi"]
+            if any(a.dtype.kind not in "uif" for a in arrays):
+                raise SceneError(path, f"{key}_lo/_hi must be numeric, got {arrays[0].dtype} and {arrays[1].dtype}")
+            lo, hi = (a.astype(np.float64) for a in arrays)
+    except SceneError:
+        raise
+    except (*NPY_ERRORS, KeyError, zipfile.BadZipFile) as exc:
+        raise SceneError(path, f"unreadable band stats ({' '.join(str(exc).split())[:200]})") from exc
     if lo.shape != hi.shape or lo.ndim != 1:
         raise SceneError(path, f"band stats lo/hi must be two (C,) arrays, got {lo.shape} and {hi.shape}")
     bad = np.flatnonzero(~(lo < hi))

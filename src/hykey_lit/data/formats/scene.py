@@ -29,7 +29,7 @@ from .checks import (
     check_wavelength_file,
 )
 from .demosaic import demosaic
-from .errors import SceneError
+from .errors import NPY_ERRORS, SceneError
 from .frame_log import read_exposures
 from .normalisation import BandStats, load_band_stats
 from .poses import read_poses, relative_pose
@@ -184,8 +184,8 @@ def load_frame(path: Path, expected_shape: tuple[int, ...] | None = None) -> np.
         frame = np.load(path, allow_pickle=False)
     except FileNotFoundError as exc:
         raise SceneError(path, "file not found") from exc
-    except (OSError, ValueError, EOFError) as exc:
-        raise SceneError(path, f"unreadable .npy file ({exc})") from exc
+    except NPY_ERRORS as exc:
+        raise SceneError(path, f"unreadable .npy file ({' '.join(str(exc).split())[:200]})") from exc
     if not isinstance(frame, np.ndarray):  # np.load of an .npz archive
         frame.close()
         raise SceneError(path, "an .npz archive under a .npy name: one array per .npy file is expected")
@@ -213,8 +213,8 @@ def _frame_header(path: Path) -> tuple[tuple[int, ...], np.dtype]:
     _check_regular(path)
     try:
         frame = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
-        raise SceneError(path, f"unreadable .npy file ({exc})") from exc
+    except NPY_ERRORS as exc:
+        raise SceneError(path, f"unreadable .npy file ({' '.join(str(exc).split())[:200]})") from exc
     if not isinstance(frame, np.ndarray):
         frame.close()
         raise SceneError(path, "an .npz archive under a .npy name: one array per .npy file is expected")

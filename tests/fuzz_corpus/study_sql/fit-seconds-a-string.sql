@@ -1,0 +1,1 @@
+UPDATE trial_user_attributes SET value_json = '"abc"'

@@ -1,0 +1,6 @@
+name: x
+base: tiny
+metric: val/score
+heartbeat: {interval: .inf}
+grid:
+- {name: a}

@@ -1,0 +1,6 @@
+name: x
+base: tiny
+metric: val/score
+report: true
+grid:
+- {name: a}
