@@ -1,4 +1,4 @@
-# When to switch the epipolar term on (SPEC.md Part A "Schedule", Part C "How the epipolar loss is enabled"):
+# When to switch the epipolar term on (the paper's schedule; docs/protocol.md and docs/reproduce_paper.md):
 # after 0, 1, 2, 5 or 10 epochs in one run, never (HyKey-noPE), or the reference code's two-stage recipe
 # (train without it, then fine-tune with it from that run's best checkpoint, lambda_epi 0.1 from step 0).
 #   python -m hykey_lit.sweep run ablations/epi_warmup.yaml --scale demo

@@ -1,4 +1,4 @@
-# The paper's loss ablation (Table 1, SPEC.md Part A): ten rows of loss terms on/off, as named grid cells, each
+# The paper's loss ablation (its Table 1; docs/reproduce_paper.md): ten rows of loss terms on/off, as named grid cells, each
 # run with `replicates` seeds; the report gives every row's mean with a 95% interval over seeds and test pairs,
 # and its paired difference against `compare_to` (docs/metrics.md).
 #   python -m hykey_lit.sweep run ablations/loss_terms.yaml --scale demo     # CPU size: 30 trials, hours

@@ -1,7 +1,6 @@
-"""The planar metrics as hykey_lit computed them before they moved to the device (2026-12-14): every pair on the
-CPU in float64, distance matrices by ``torch.cdist``, one RANSAC per threshold. The baseline of
-``benchmarks/validation.py`` and the reference that ``tests/test_metrics.py`` checks the device version against.
-Not used by the package."""
+"""The planar metrics computed the plain way, as an independent reference: every pair on the CPU in float64,
+distance matrices by ``torch.cdist``, one RANSAC per threshold. The baseline of ``benchmarks/validation.py`` and
+the reference that ``tests/test_metrics.py`` checks the device version against. Not used by the package."""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ The property (``assert_data_only``): reading any input ends in a result or in a 
 (the one-line message ``hykey_lit.cli`` prints, naming a file of the input), never in another exception (a
 traceback), a hang past ``BOUND_S``, a write anywhere, or a process started.
 
-Budget: ``HYKEY_FUZZ_EXAMPLES`` inputs per reader (default 25, the CI run); ``HYKEY_FUZZ_EXAMPLES=2000`` for a
+Budget: ``HYKEY_FUZZ_EXAMPLES`` inputs per reader (default 100, the CI run); ``HYKEY_FUZZ_EXAMPLES=1500`` for a
 nightly run. Hypothesis is derandomised (the same inputs on every run) and keeps no example database.
 """
 
@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 
 from hykey_lit.cli import refusal
 
-EXAMPLES = int(os.environ.get("HYKEY_FUZZ_EXAMPLES", "25"))
+EXAMPLES = int(os.environ.get("HYKEY_FUZZ_EXAMPLES", "100"))
 BOUND_S = 30  # one input read past this is a hang
 FUZZ = settings(max_examples=EXAMPLES, derandomize=True, database=None, deadline=None, print_blob=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture,

@@ -170,6 +170,38 @@ def test_fit_checkpoints_and_released_ones_export_both_ways(tmp_path: Path) -> N
         export_main([str(tmp_path / "missing.ckpt"), "--to", "reference", str(tmp_path / "x.ckpt")])
 
 
+def test_the_reference_export_is_the_releases_folder_and_its_yaml_rebuilds_the_widths(tmp_path: Path) -> None:
+    """``--to reference FOLDER`` writes ``train_hykey.yaml`` and the checkpoint in its monitor's nested folders;
+    the YAML alone (what the reference code reads) gives a network that takes the file's weights strictly."""
+    import yaml
+
+    from hykey_lit.checkpoints import reference_to_hykey
+
+    net = _network(seed=12)
+    module = HyKeyLitModule(network=net)
+    fit_ckpt = tmp_path / "run" / "checkpoints" / "epoch004-score0.6851.ckpt"
+    fit_ckpt.parent.mkdir(parents=True)
+    torch.save({"epoch": 4, "state_dict": {f"network.{k}": v for k, v in module.network.state_dict().items()},
+                "hyper_parameters": dict(module.hparams)}, fit_ckpt)
+    folder = tmp_path / "export" / "hykey"
+    written = export_main([str(fit_ckpt), "--to", "reference", str(folder)])
+    assert written == folder / "hykey-epoch=004-val" / "metrics" / "mean=0.6851.ckpt"
+    model = yaml.safe_load((folder / "train_hykey.yaml").read_text())["model"]
+    assert model["model_name"] == "hykey" and model["input_channels"] == 16
+    rebuilt = HyKeyNet(bands=model["input_channels"], channels=(model["c1"], model["c2"], model["c3"]),
+                       dim=model["dim"], units_per_stage=model["num_blocks"])
+    weights, unknown = reference_to_hykey(torch.load(written, weights_only=True)["state_dict"])
+    assert not unknown
+    rebuilt.load_state_dict(weights)  # strict: every width the YAML gives fits every weight
+    assert (model["c1"], model["c2"], model["c3"], model["dim"]) == (8, 16, 32, 32)
+    assert load_detector(folder).path == written  # the folder reads back as the release's does
+    want = load_detector(fit_ckpt).detect(_cube(2), top_k=30)
+    got = load_detector(folder).detect(_cube(2), top_k=30)
+    assert all((want[k] == got[k]).all() for k in ("keypoints", "scores", "descriptors"))
+    file_form = export_main([str(fit_ckpt), "--to", "reference", str(tmp_path / "single" / "hykey.ckpt")])
+    assert file_form == tmp_path / "single" / "hykey.ckpt" and (tmp_path / "single" / "train_hykey.yaml").is_file()
+
+
 def test_harmless_unknown_objects_stand_in_and_are_described(tmp_path: Path) -> None:
     """A path or a numpy scalar in hyper_parameters (what other trainers pickle) is not refused: it becomes an
     inert stand-in, and the weights load."""

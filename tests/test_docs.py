@@ -47,9 +47,22 @@ def test_the_checker_finds_a_moved_file() -> None:
     assert exists("metrics/threads.py", readme) and not exists("models/conv3x3_grads.py", readme)
 
 
+TEXT = {".py", ".md", ".yaml", ".yml", ".toml", ".sh", ".ipynb", ".cfg", ".txt", ".json", ".csv", ""}
+
+
+def text_files() -> list[Path]:
+    """Every text file git tracks (or would: not ignored), YAML, notebooks, scripts and CI files included."""
+    import subprocess
+
+    listed = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"], cwd=ROOT,
+                            capture_output=True, text=True, check=True).stdout.split()
+    return [ROOT / name for name in listed if Path(name).suffix in TEXT and (ROOT / name).is_file()
+            and not name.startswith("tests/fuzz_corpus/")]
+
+
 def test_nothing_cites_a_file_outside_the_repository() -> None:
     outside = re.compile(r"\.\./shared|SPEC\.md|\bSPEC Part\b")
-    for path in [*DOCS, *PACKAGE.rglob("*.py"), *(ROOT / "tests").glob("*.py"), *(ROOT / "benchmarks").glob("*.py")]:
+    for path in text_files():
         if path == Path(__file__).resolve():
             continue
         hits = [i + 1 for i, line in enumerate(path.read_text().splitlines()) if outside.search(line)]

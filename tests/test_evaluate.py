@@ -164,6 +164,26 @@ def test_the_cache_never_serves_predictions_of_changed_data(tiny_data: dict, tmp
         evaluate(detector, config, tmp_path / "out", figures=False, progress=False)
 
 
+def test_a_split_is_a_name_or_the_path_of_a_split_file_of_either_form(tiny_data: dict, tmp_path: Path) -> None:
+    import shutil
+
+    import yaml
+
+    root = tmp_path / "data"
+    shutil.copytree(tiny_data["invivo"], root)
+    test = yaml.safe_load((root / "splits" / "test.yaml").read_text())
+    test = test["scenes"] if isinstance(test, dict) else test
+    release_form = tmp_path / "elsewhere" / "test_set.yaml"  # the reference code's file, outside the dataset
+    release_form.parent.mkdir()
+    release_form.write_text(yaml.safe_dump({"spectral": {"acquisition_folders": test}}))
+    argv = ["--detector", "sift", "--data", str(root), "--top-k", "64", "--max-frames", "2", "--no-figures"]
+    by_name = evaluate_main([*argv, "--split", "test", "--out", str(tmp_path / "a")])
+    by_path = evaluate_main([*argv, "--split", str(release_form), "--out", str(tmp_path / "b")])
+    assert by_path["sift"]["overall"] == by_name["sift"]["overall"]
+    with pytest.raises(SystemExit, match="error: .*nowhere/test_set.yaml: split file not found"):
+        evaluate_main([*argv, "--split", str(tmp_path / "nowhere" / "test_set.yaml"), "--out", str(tmp_path / "c")])
+
+
 def test_only_the_split_a_command_reads_must_exist(tiny_data: dict, tmp_path: Path) -> None:
     import shutil
 

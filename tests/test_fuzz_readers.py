@@ -177,6 +177,39 @@ def test_fuzz_checkpoint_structure(seeds: dict, fresh, data: st.DataObject) -> N
     assert_data_only(lambda: _load_checkpoint(path), path.parent)
 
 
+@pytest.fixture(scope="module")
+def released_seed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from helpers import write_released_checkpoint
+
+    return write_released_checkpoint(tmp_path_factory.mktemp("released") / "hykey.ckpt", HyKeyNet(**SMALL))
+
+
+@FUZZ
+@given(data=st.data())
+def test_fuzz_released_checkpoint_structure(released_seed: Path, fresh, data: st.DataObject) -> None:
+    """The release's layout: its widths, input channels and detection settings in ``hyper_parameters``, its
+    weights under the release's names, each replaced by other values."""
+    from hykey_lit.checkpoints.pickle_guard import guarded_load
+
+    path = fresh(released_seed)
+    ckpt = guarded_load(released_seed)
+    hp, state = ckpt["hyper_parameters"], ckpt["state_dict"]
+    for _ in range(data.draw(st.integers(1, 3))):
+        if data.draw(st.booleans()):
+            key = data.draw(st.sampled_from(["c1", "c2", "c3", "dim", "num_blocks", "input_channels", "radius",
+                                             "temp_det", "top_k", "mask_min_avg", "mask_max_avg"]))
+            hp[key] = data.draw(plain | st.integers(-3, 300) | st.floats(allow_nan=True))
+        else:
+            key = data.draw(st.sampled_from(sorted(state)))
+            if data.draw(st.booleans()):
+                state[key] = data.draw(tensors)
+            else:
+                del state[key]
+    ckpt["hyper_parameters"].pop("lr_scheduler", None)  # a stand-in: torch.save cannot write it back
+    torch.save(ckpt, path)
+    assert_data_only(lambda: _load_checkpoint(path), path.parent)
+
+
 # -- scenes: frames, references, calibration, poses, frame log, splits, band stats --------------------------------
 def _scene_of(root: Path) -> Path:
     return sorted(root.glob("K1_*"))[0]

@@ -59,4 +59,4 @@ def test_export_refuses_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixtur
         export_main([str(tmp_path / "nothing.ckpt"), "--onnx", str(tmp_path / "x.onnx")])
     with pytest.raises(SystemExit):
         export_main([str(tmp_path / "nothing.ckpt"), "--to", "reference"])
-    assert "--to reference needs the file to write" in capsys.readouterr().err
+    assert "--to reference needs the folder to write" in capsys.readouterr().err

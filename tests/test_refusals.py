@@ -165,7 +165,7 @@ def test_sweep_files_are_checked_before_any_trial(tmp_path: Path, capsys: pytest
     assert f"{tmp_path / 'good.db'}: the study's storage cannot be used" in line and "not a database" in line
 
 
-def test_silent_data_now_speaks(tmp_path: Path) -> None:
+def test_degenerate_poses_are_refused_and_missing_frames_are_warned_of(tmp_path: Path) -> None:
     import warnings
 
     from hykey_lit.data import SceneError, open_scene, read_poses

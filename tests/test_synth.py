@@ -205,7 +205,8 @@ def test_a_longer_scene_moves_as_much_per_frame_as_a_short_one(kind: str) -> Non
 
 
 def test_demo_preset_has_the_test_pairs_its_intervals_need() -> None:
-    """Issue 17: >= 600 planar and >= 600 real (posed) test pairs at the demo config's partner offset."""
+    """>= 600 planar and >= 600 real (posed) test pairs at the demo config's partner offset: what the intervals
+    of the demo's comparisons need."""
     import yaml
 
     from hykey_lit.fit import packaged_config

@@ -3,7 +3,7 @@
     from hykey_lit import load_detector
     from hykey_lit.data import open_scene
 
-    detector = load_detector("runs/demo/checkpoints/last.ckpt")  # or a released checkpoints/hykey/ folder
+    detector = load_detector("runs/demo/checkpoints")  # its best file; or a released checkpoints/hykey/ folder
     found = detector.detect(open_scene("DIR/K4_lap_close_acquisition_...").raw_cube(0), raw=True)
     found["keypoints"], found["scores"], found["descriptors"]  # (N, 2) px (x, y), (N,), (N, D) unit rows
 """
@@ -11,7 +11,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -74,7 +73,8 @@ class Detector:
         return f"Detector({str(self.path)!r}, layout={self.layout!r}, top_k={self.top_k})"
 
 
-def load_detector(path: str | Path, device: str | torch.device = "cpu", top_k: int = 1024, **_: Any) -> Detector:
+def load_detector(path: str | Path, device: str | torch.device = "cpu", top_k: int = 1024) -> Detector:
     """A ready detector from a checkpoint file or folder: fit's checkpoints and the released HyKey ones alike
-    (read without the reference code and without running pickled code)."""
+    (read without the reference code and without running pickled code). An argument it does not take is a
+    ``TypeError`` naming it, never ignored."""
     return Detector(path, device=device, top_k=top_k)

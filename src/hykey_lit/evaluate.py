@@ -28,6 +28,7 @@ from .data import SceneError
 from .estimators import DEFAULT_POSE_ESTIMATOR, DEFAULT_POSE_THRESHOLD_PX, POSE_ESTIMATORS, pose_estimator
 from .evaluation import EvalConfig, evaluate, make_detector
 from .evaluation.compare import PerPair, difference, interval, per_pair
+from .evaluation.detectors import CHECKPOINT_HELP, DETECTOR_HELP, detector_option
 from .evaluation.protocols import PROTOCOLS, resolve_protocol
 from .metrics.intervals import significant_leads
 from .training import CheckpointError
@@ -135,11 +136,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(prog="python -m hykey_lit.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     group = parser.add_mutually_exclusive_group(required=True)
-    group.add_argument("--detector", help="a checkpoint of fit, or sift / orb (pseudo-RGB of the cube), sift-rgb / "
-                                          "orb-rgb (the registered RGB frames)")
-    group.add_argument("--compare", nargs="+", help="several detectors, one table")
+    group.add_argument("--checkpoint", help=CHECKPOINT_HELP)
+    group.add_argument("--detector", help=DETECTOR_HELP)
+    group.add_argument("--compare", nargs="+", help="several detectors (checkpoints or classical names), one table")
     parser.add_argument("--data", required=True, help="a dataset root (or a folder with robotic/ and invivo/)")
-    parser.add_argument("--split", default="test")
+    parser.add_argument("--split", default="test", help="a split name (test, val, train) or the path of a split "
+                                                        "file of either form (a list, or the release's "
+                                                        "configs/test_set.yaml)")
     parser.add_argument("--out", default="runs/eval", help="output folder (one sub-folder per detector)")
     parser.add_argument("--protocol", choices=sorted(PROTOCOLS), default=None,
                         help="paper (1,024 keypoints, step 25, every frame; the default on real data), reference "
@@ -161,7 +164,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--overwrite", action="store_true", help="recompute cached predictions")
     parser.add_argument("--no-figures", action="store_true")
     args = parser.parse_args(argv)
-    groups = detector_groups(args.compare) if args.compare else [(None, [args.detector])]
+    groups = detector_groups(args.compare) if args.compare else \
+        [(None, [detector_option(args.checkpoint, args.detector, "evaluate")])]
     try:
         protocol = resolve_protocol(args.protocol, args.data, top_k=args.top_k, step=args.step)
     except SceneError as err:
@@ -188,6 +192,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 raise SystemExit(f"error: {err}") from None
             if hasattr(detector, "bf16"):
                 detector.bf16 = protocol.bf16_autocast
+            tested = getattr(detector, "tested_top_k", None)
+            if tested is not None and args.top_k is None and tested != protocol.top_k:
+                print(f"notice: {detector.name}: fit tested it with {tested} keypoints (model.eval_top_k), the "
+                      f"{protocol.name} protocol uses {protocol.top_k}; --top-k {tested} gives fit's table")
             if label is not None:
                 name = f"{label}.seed{k}"
             else:

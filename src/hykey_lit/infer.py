@@ -21,6 +21,7 @@ import torch
 from .config_checks import ConfigError, positive_int
 from .data import PairDataset, open_scene
 from .evaluation import make_detector
+from .evaluation.detectors import CHECKPOINT_HELP
 from .metrics import PlanarMetrics, PoseMetrics
 from .metrics.scoring import PairScores
 from .training import CheckpointError
@@ -88,8 +89,9 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     parser = argparse.ArgumentParser(prog="python -m hykey_lit.infer", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--checkpoint", help="a checkpoint of fit")
-    source.add_argument("--detector", choices=["sift", "orb"], help="a classical detector instead")
+    source.add_argument("--checkpoint", help=CHECKPOINT_HELP)
+    source.add_argument("--detector", choices=["sift", "orb"], help="a classical detector: sift, orb (the cube's "
+                                                                     "pseudo-RGB)")
     parser.add_argument("--scene", required=True, help="a scene folder")
     parser.add_argument("--index", type=int, default=0, help="position of the frame in the scene")
     parser.add_argument("--pair", choices=["planar", "real"], default="planar")

@@ -222,12 +222,13 @@ def track_scene(detector: Any, scene_dir: str | Path, out: str | Path, frames: i
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     from .evaluation import make_detector
+    from .evaluation.detectors import CHECKPOINT_HELP, DETECTOR_HELP, detector_option
 
     parser = argparse.ArgumentParser(prog="python -m hykey_lit.track", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     which = parser.add_mutually_exclusive_group(required=True)
-    which.add_argument("--checkpoint", help="a checkpoint file or folder (fit's or the release's)")
-    which.add_argument("--detector", help="sift, orb (the cube's pseudo-RGB), sift-rgb, orb-rgb, or a checkpoint")
+    which.add_argument("--checkpoint", help=CHECKPOINT_HELP)
+    which.add_argument("--detector", help=DETECTOR_HELP)
     parser.add_argument("--scene", required=True, help="a scene folder")
     parser.add_argument("--out", help="output folder (default runs/track/<scene>-<detector>)")
     parser.add_argument("--frames", type=positive_int, default=None, help="track the first N frames (default all)")
@@ -238,7 +239,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--no-progress", dest="progress", action="store_false")
     args = parser.parse_args(argv)
-    detector = make_detector(args.checkpoint or args.detector, args.top_k, args.device)
+    detector = make_detector(detector_option(args.checkpoint, args.detector, "track"), args.top_k, args.device)
     out = Path(args.out) if args.out else Path("runs") / "track" / f"{Path(args.scene).name}-{detector.name}"
     summary = track_scene(detector, args.scene, out, args.frames, args.step, args.fps, not args.no_video,
                           args.progress)

@@ -187,11 +187,11 @@ class LoadedNetwork:
     band_stats: Any | None  # BandStats, or None: the file does not say
     radiometric: bool
     hyper_parameters: dict[str, Any]
+    epoch: int = 0  # the file's own record of its epoch (0 where it says none)
 
 
 def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> LoadedNetwork:
     """Rebuild the network of a checkpoint file or folder (``find_checkpoint``), of either layout."""
-    from ..models import HyKeyNet
     from ..models.spectral_input import SpectralInput
 
     file = find_checkpoint(path)
@@ -204,9 +204,13 @@ def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> 
         if unknown:
             raise CheckpointError(f"{file}: {len(unknown)} weights of no HyKey layer (first: {unknown[0]})")
         try:
-            network: nn.Module = HyKeyNet(**network_args(weights, hparams, file))
+            args = network_args(weights, hparams, file)
         except KeyError as err:
             raise CheckpointError(f"{file}: a released-layout checkpoint without the weight {err}") from None
+        except IndexError:
+            raise CheckpointError(f"{file}: a released-layout weight without the shape of its layer") from None
+        network: nn.Module = build_network({"class_path": "hykey", "init_args": args},
+                                           f"{file}: the released network", weights)
     else:
         network = build_network(hparams["network_spec"], f"{file}: hyper_parameters.network_spec", weights)
         if hparams.get("input", "hsi") != "hsi":
@@ -222,4 +226,15 @@ def load_network(path: str | Path, map_location: str | torch.device = "cpu") -> 
                               f"first: {lines[0][:200] if lines else err})") from err
     saved = checkpoint_band_stats(ckpt, file)
     stats, radiometric = saved if saved is not None else (None, False)
-    return LoadedNetwork(network.eval(), file, layout, stats, radiometric, hparams)
+    epoch = ckpt.get("epoch")
+    epoch = epoch if isinstance(epoch, int) and not isinstance(epoch, bool) and epoch >= 0 else 0
+    return LoadedNetwork(network.eval(), file, layout, stats, radiometric, hparams, epoch)
+
+
+def monitor_in_name(path: str | Path) -> float | None:
+    """The monitor value a checkpoint's file name holds (the release's ``mean=``, fit's ``score``), or None."""
+    for pattern in _MONITOR_IN_NAME:
+        found = pattern.search(Path(path).name)
+        if found:
+            return float(found.group(1))
+    return None

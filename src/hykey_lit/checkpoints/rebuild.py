@@ -26,10 +26,15 @@ def module_from_checkpoint(cls: type, path: str | Path, map_location: str | torc
     hp = dict(ckpt["hyper_parameters"])
     network = build_network(hp.pop("network_spec"), f"{path}: hyper_parameters.network_spec", network_weights(ckpt))
     accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "network", "init_from", "compile"}
+    args = {k: v for k, v in hp.items() if k in accepted}
+    odd = next((k for k, v in args.items() if not _plain(v)), None)
+    if odd is not None:
+        raise CheckpointError(f"{path}: hyper_parameters.{odd} is a {type(args[odd]).__name__}, not plain data")
     try:
-        module = cls(network=network, **{k: v for k, v in hp.items() if k in accepted})
-    except (Refusal, TypeError, ValueError) as err:  # the module's own checks of values read from the file
-        raise CheckpointError(f"{path}: hyper_parameters: {' '.join(str(err).split())[:200]}") from None
+        module = cls(network=network, **args)
+    except Exception as err:  # the module's own checks of values read from the file: one line, never a traceback
+        kind = "" if isinstance(err, Refusal) else f"{type(err).__name__}: "
+        raise CheckpointError(f"{path}: hyper_parameters: {kind}{' '.join(str(err).split())[:200]}") from None
     try:
         module.load_state_dict(ckpt["state_dict"])
     except RuntimeError as err:
@@ -37,6 +42,15 @@ def module_from_checkpoint(cls: type, path: str | Path, map_location: str | torc
         raise CheckpointError(f"{path}: its weights do not fit the network it names ({len(lines)} problems, "
                               f"first: {lines[0][:200] if lines else err})") from err
     return module
+
+
+def _plain(value: Any) -> bool:
+    """JSON-like: what a fit checkpoint's hyper-parameters hold (no tensors, no stand-ins)."""
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return True
+    if isinstance(value, (list, tuple)):
+        return all(_plain(v) for v in value)
+    return isinstance(value, dict) and all(isinstance(k, str) and _plain(v) for k, v in value.items())
 
 
 def load_matching_weights(network: nn.Module, path: str | Path) -> tuple[Path, int, int]:

@@ -9,6 +9,7 @@ both, so the weights map by name alone.
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,9 @@ REFERENCE_HPARAMS: dict[str, Any] = {
     "enable_planar": True, "enable_nonplanar": True, "np_min_sim": 0.1, "np_ratio": 1.2, "np_sampson_px": 5.0,
     "mask_min_avg": 0.01, "mask_max_avg": 0.95, "use_max_pooling": True, "enable_nonplanar_after_epoch": 0,
 }
+
+
+REFERENCE_MODEL_YAML = "train_hykey.yaml"  # the model YAML of the release's checkpoint folder
 
 
 def is_reference_state(state: dict[str, Any]) -> bool:
@@ -86,17 +90,26 @@ def network_args(state: dict[str, Tensor], hparams: dict[str, Any], path: Path) 
     stated = {"c1": args["channels"][0], "c2": args["channels"][1], "c3": args["channels"][2], "dim": args["dim"],
               "num_blocks": args["units_per_stage"]}
     for key, value in stated.items():
-        if key in hparams and int(hparams[key]) != value:
+        if key in hparams and _whole(hparams[key], path, key) != value:
             raise CheckpointError(f"{path}: hyper_parameters.{key} is {hparams[key]} but the weights' shapes say "
                                   f"{value}")
     if "input_channels" in hparams:
-        args["bands"] = int(hparams["input_channels"])
+        args["bands"] = _whole(hparams["input_channels"], path, "input_channels")
     kinds = {"radius": int, "temp_det": float, "top_k": int, "mask_min_avg": float, "mask_max_avg": float}
     for ours, theirs in (("radius", "radius"), ("temperature", "temp_det"), ("top_k", "top_k"),
                          ("mask_min", "mask_min_avg"), ("mask_max", "mask_max_avg")):
-        if isinstance(hparams.get(theirs), (int, float)):
-            args[ours] = kinds[theirs](hparams[theirs])
+        value = hparams.get(theirs)
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+            args[ours] = kinds[theirs](value)
     return args
+
+
+def _whole(value: Any, path: Path, key: str) -> int:
+    """A width the file states: a whole number, or the file is refused naming the key."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or \
+            value != int(value):
+        raise CheckpointError(f"{path}: hyper_parameters.{key} is {value!r:.60}, not a whole number")
+    return int(value)
 
 
 def reference_checkpoint(network: torch.nn.Module, epoch: int = 0, global_step: int = 0,
@@ -121,3 +134,9 @@ def reference_checkpoint(network: torch.nn.Module, epoch: int = 0, global_step: 
             "pytorch-lightning_version": lightning_version or lightning.__version__,
             "state_dict": hykey_to_reference(state), "hyper_parameters": hparams, "hparams_name": "kwargs",
             "loops": {}}
+
+
+def reference_model_yaml(ckpt: dict[str, Any]) -> dict[str, Any]:
+    """The release's model YAML for a checkpoint of ``reference_checkpoint``: a ``model:`` mapping of the
+    reference module's constructor arguments, from which the reference code builds the network."""
+    return {"model": {"model_name": "hykey", **ckpt["hyper_parameters"]}}

@@ -28,14 +28,17 @@ class LearnedDetector:
         self.band_stats = self.detector.band_stats if self.detector.stats_from_checkpoint else None
         self.radiometric = self.detector.radiometric
         self.top_k, self.device = top_k, device
+        tested = self.detector.hyper_parameters.get("eval_top_k")  # fit's test budget, where the file records it
+        self.tested_top_k = tested if isinstance(tested, int) and not isinstance(tested, bool) else None
         self.bf16 = False  # bf16 autocast of the network on a GPU (``evaluate --protocol reference``)
         view = getattr(self.network, "view", None)
         # model.input camera: the views are the bands with the registered RGB camera frame stacked after them
         self.stack_rgb = view is not None and getattr(view, "kind", None) == "camera"
-        # a folder's name; else the run and checkpoint names: two checkpoints of one run are told apart
+        # fit's run and checkpoint names (a run's checkpoints/ folder too: labelled by the file it chose, so two
+        # checkpoints of one run are told apart); else a folder's name, or the file's
         given = Path(checkpoint)
         run = self.path.parent.parent.name if self.path.parent.name == "checkpoints" else None
-        self.name = given.name if given.is_dir() else f"{run}-{self.path.stem}" if run else self.path.stem
+        self.name = f"{run}-{self.path.stem}" if run else given.name if given.is_dir() else self.path.stem
 
     def identity(self) -> dict[str, Any]:
         digest = hashlib.sha1(self.path.read_bytes()).hexdigest()[:16]
@@ -97,6 +100,24 @@ class ClassicalDetector:
         index = mnn_of_distances(hamming_distance(d0, d1)[None])[0][0].numpy()
         rows = np.flatnonzero(index >= 0)
         return np.stack([rows, index[rows]], axis=1).astype(np.int64)
+
+
+CLASSICAL = ("sift", "orb", "sift-rgb", "orb-rgb")
+CHECKPOINT_HELP = "a checkpoint file or folder (fit's or the release's)"
+DETECTOR_HELP = ("a classical detector: sift, orb (the cube's pseudo-RGB), sift-rgb, orb-rgb (the registered RGB "
+                 "frames)")
+
+
+def detector_option(checkpoint: str | None, detector: str | None, prog: str) -> str:
+    """The detector that ``--checkpoint`` or ``--detector`` names, the one spelling of every command; a checkpoint
+    given to ``--detector`` (the former spelling of evaluate and track) still works, with a notice."""
+    if checkpoint is not None:
+        return checkpoint
+    assert detector is not None
+    if detector.lower() not in CLASSICAL:
+        print(f"notice: {prog} --detector {detector}: a checkpoint is given with --checkpoint (--detector names a "
+              "classical detector; a checkpoint there still works for this release)")
+    return detector
 
 
 def make_detector(spec: str, top_k: int = 1024, device: str = "cpu") -> LearnedDetector | ClassicalDetector:

@@ -62,7 +62,7 @@ class HyKeyNet(DenseKeypointNet):
         implementation: ``"auto"`` (default): the hand-written CPU kernels (``hykey_lit.cpu_backend``) for CPU
             tensors, these layers as written (cuDNN, ``torch.compile``) on any other device; ``"plain"``: always
             these layers; ``"cpu"``: always the CPU kernels. Same parameters and outputs (to float rounding), so a
-            checkpoint loads under every choice. (``"fast"``, the former name of ``"cpu"``, still works.)
+            checkpoint loads under every choice. ``"fast"`` is accepted as another name of ``"cpu"``.
     """
 
     pad_multiple = 32

@@ -35,8 +35,8 @@ def intrinsics(height: int, width: int) -> np.ndarray:
 class Lighting:
     kind: str  # "lap" (light at the camera) or "surg" (overhead)
     illuminant: str
-    # generator v3: 0.2 (was 0.5). Highlights still saturate at the lobe's peak, but at 0.5 their moving edges
-    # were a third of SIFT's matches on the demo cubes (docs/expected_numbers.md, "The demo benchmark").
+    # 0.2: highlights still saturate at the lobe's peak; at 0.5 their moving edges make a third of SIFT's matches
+    # on the demo cubes (docs/expected_numbers.md, "The demo benchmark").
     specular: float = 0.2
     shininess: float = 90.0
     direction: tuple[float, float, float] = (0.25, -0.15, 1.0)  # towards the overhead light, world frame

@@ -1,6 +1,7 @@
 """Split files (docs/protocol.md, "Splits"): this project's ``splits/{train,val,test}.yaml`` lists of scene
 folder names, and the HyKey release's ``configs/test_set.yaml`` / ``configs/validation_set.yaml``
-(``spectral: acquisition_folders: [...]``), where train is every other scene found in the root."""
+(``spectral: acquisition_folders: [...]``), where train is every other scene found in the root. A split may
+also be named by the path of a split file of either form (``--split path/to/test_set.yaml``)."""
 
 from __future__ import annotations
 
@@ -51,8 +52,17 @@ def release_split_folder(root: str | Path, splits_dir: str | Path = "splits") ->
     return None
 
 
+def split_path(split: str) -> Path | None:
+    """The split file that ``split`` names by its path (a ``.yaml``/``.yml`` name), or None for a split name."""
+    path = Path(split)
+    return path if path.suffix in (".yaml", ".yml") else None
+
+
 def split_file(root: str | Path, split: str, splits_dir: str | Path = "splits") -> Path:
     """The file a split is read from (for messages): the release's where the root has its form."""
+    given = split_path(split)
+    if given is not None:
+        return given
     release = release_split_folder(root, splits_dir)
     if release is not None:
         return release / RELEASE_SPLIT_FILES.get(split, RELEASE_SPLIT_FILES["test"])
@@ -64,6 +74,10 @@ def read_splits(root: str | Path, splits_dir: str | Path = "splits",
     """The ``needed`` splits (each must exist) and any other of train/val/test there is; a scene in two
     splits is an error. In the release's form, train is every scene of the root in neither file."""
     needed = (needed,) if isinstance(needed, str) else tuple(needed)
+    by_path = {s: read_split(path) for s in needed if (path := split_path(s)) is not None}
+    if by_path:  # splits given as files: read as they are, beside the root's own where those are needed too
+        named = tuple(s for s in needed if s not in by_path)
+        return {**(read_splits(root, splits_dir, named) if named else {}), **by_path}
     release = release_split_folder(root, splits_dir)
     if release is not None:
         return _release_splits(Path(root), release, needed)
