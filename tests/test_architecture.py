@@ -19,8 +19,10 @@ LAYERS = {
     "checkpoints": 6,
     "detector": 7,
     "training": 8, "evaluation": 8,
-    "fit": 9, "evaluate": 9, "infer": 9, "export": 9, "track": 9, "onnx_export": 8,
+    "onnx_export": 8,
     "sweep": 10,  # a sweep runs fits
+    "commands": 11,  # each command parses, calls the library, prints
+    "fit": 12, "evaluate": 12, "infer": 12, "export": 12, "track": 12,  # python -m hykey_lit.<command>
 }
 
 
@@ -35,7 +37,7 @@ def imports() -> dict[str, set[str]]:
     for path in PACKAGE.rglob("*.py"):
         name = module_name(path)
         package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
-        for node in ast.walk(ast.parse(path.read_text())):
+        for node in _walk_outside_main_guard(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom):
                 base = package.split(".")[: len(package.split(".")) - (node.level - 1)] if node.level else []
                 target = ".".join(base + ([node.module] if node.module else [])) if node.level else node.module
@@ -48,6 +50,15 @@ def imports() -> dict[str, set[str]]:
             elif isinstance(node, ast.Import):
                 graph[name] |= {a.name for a in node.names if a.name.startswith("hykey_lit")}
     return graph
+
+
+def _walk_outside_main_guard(tree: ast.Module) -> list[ast.AST]:
+    """Every node but those of an ``if __name__ == "__main__":`` block: a module's entry wiring (``python -m``
+    runs its command) is no dependency of the module."""
+    guard = [n for n in tree.body if isinstance(n, ast.If) and isinstance(n.test, ast.Compare)
+             and isinstance(n.test.left, ast.Name) and n.test.left.id == "__name__"]
+    skipped = {id(n) for g in guard for n in ast.walk(g)}
+    return [n for n in ast.walk(tree) if id(n) not in skipped]
 
 
 def top(module: str) -> str | None:
@@ -117,3 +128,54 @@ def test_the_models_band_count_is_the_cameras_and_import_hykey_lit_stays_light()
     probe = "import sys, hykey_lit; print(sorted(m for m in ('lightning', 'hykey_lit.synth') if m in sys.modules))"
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stdout.strip() == "[]", done.stdout + done.stderr
+
+
+def test_commands_import_the_library_never_each_other() -> None:
+    graph = imports()
+    commands = {m for m in graph if m.startswith("hykey_lit.commands.")}
+    assert {f"hykey_lit.commands.{c}" for c in ("fit", "evaluate", "infer", "track", "export", "convert", "sweep",
+                                                 "synth", "band_stats")} <= commands
+    crossing = sorted((a, b) for a in commands for b in graph[a] if b.startswith("hykey_lit.commands"))
+    assert not crossing, f"commands importing commands: {crossing}"
+    library = {m for m in graph if not m.startswith("hykey_lit.commands") and top(m) not in ENTRY_POINTS}
+    up = sorted((a, b) for a in library for b in graph[a] if b.startswith("hykey_lit.commands"))
+    assert not up, f"library modules importing a command: {up}"
+
+
+ENTRY_POINTS = {"fit", "evaluate", "infer", "export", "track"}  # python -m hykey_lit.<command>: re-exports only
+
+
+def test_no_system_exit_outside_the_commands() -> None:
+    """The library raises typed refusals; only a command (argparse's own exits aside) and the boundary exit."""
+    raising = []
+    for path in PACKAGE.rglob("*.py"):
+        name = module_name(path)
+        if name.startswith("hykey_lit.commands") or name == "hykey_lit.cli":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Raise) and node.exc is not None:
+                called = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+                if isinstance(called, ast.Name) and called.id == "SystemExit":
+                    raising.append(f"{name}:{node.lineno}")
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "exit" \
+                    and isinstance(node.func.value, ast.Name) and node.func.value.id == "sys":
+                raising.append(f"{name}:{node.lineno} (sys.exit)")
+    assert not raising, f"SystemExit raised outside the commands: {raising}"
+
+
+def test_the_fit_command_is_thin_and_every_command_is_a_console_script() -> None:
+    import tomllib
+
+    assert len((PACKAGE / "commands" / "fit.py").read_text().splitlines()) < 80
+    scripts = tomllib.loads((PACKAGE.parent.parent / "pyproject.toml").read_text())["project"]["scripts"]
+    for command in ("fit", "evaluate", "infer", "track", "export", "convert", "sweep", "synth", "band_stats"):
+        assert f"hykey_lit.commands.{command}:cli" in scripts.values(), command
+
+
+def test_the_layer_table_of_the_docs_is_the_checked_one() -> None:
+    import re
+
+    doc = (PACKAGE.parent.parent / "docs" / "architecture.md").read_text()
+    rows = re.findall(r"^\| (\d+) \| ([^|]+) \|", doc, re.M)
+    documented = {name.strip("` "): int(layer) for layer, names in rows for name in names.split(",")}
+    assert documented == LAYERS

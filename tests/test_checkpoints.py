@@ -166,7 +166,7 @@ def test_fit_checkpoints_and_released_ones_export_both_ways(tmp_path: Path) -> N
     for key in ("keypoints", "scores", "descriptors"):
         assert (want[key] == got[key]).all(), key
     assert not list((tmp_path / "out").glob(".*partial*"))
-    with pytest.raises(SystemExit, match="error: .*missing.ckpt: no such checkpoint"):
+    with pytest.raises(CheckpointError, match=".*missing.ckpt: no such checkpoint"):
         export_main([str(tmp_path / "missing.ckpt"), "--to", "reference", str(tmp_path / "x.ckpt")])
 
 

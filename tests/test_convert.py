@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
-from hykey_lit.convert import main as convert_main
+from hykey_lit.commands.convert import main as convert_main
 from hykey_lit.convert.resample import ResampleError, band_matrix, to_camera_bands
 from hykey_lit.data import SceneError, open_scene
 from hykey_lit.data.formats.bands import WAVELENGTHS_NM

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from hykey_lit.data import open_scene
+from hykey_lit.config_checks import ConfigError
+from hykey_lit.data import SceneError, open_scene
 from hykey_lit.evaluate import format_table
 from hykey_lit.evaluate import main as evaluate_main
 from hykey_lit.evaluation import ClassicalDetector, EvalConfig, evaluate
@@ -180,7 +181,7 @@ def test_a_split_is_a_name_or_the_path_of_a_split_file_of_either_form(tiny_data:
     by_name = evaluate_main([*argv, "--split", "test", "--out", str(tmp_path / "a")])
     by_path = evaluate_main([*argv, "--split", str(release_form), "--out", str(tmp_path / "b")])
     assert by_path["sift"]["overall"] == by_name["sift"]["overall"]
-    with pytest.raises(SystemExit, match="error: .*nowhere/test_set.yaml: split file not found"):
+    with pytest.raises(SceneError, match=".*nowhere/test_set.yaml: split file not found"):
         evaluate_main([*argv, "--split", str(tmp_path / "nowhere" / "test_set.yaml"), "--out", str(tmp_path / "c")])
 
 
@@ -194,7 +195,7 @@ def test_only_the_split_a_command_reads_must_exist(tiny_data: dict, tmp_path: Pa
     out = evaluate_main(["--detector", "sift", "--data", str(root), "--split", "test", "--top-k", "64",
                          "--max-frames", "2", "--out", str(tmp_path / "eval"), "--no-figures"])
     assert out["sift"]["overall"]["planar/pairs"] == 2
-    with pytest.raises(SystemExit, match="error: .*splits/nosuch.yaml: split file not found"):
+    with pytest.raises(SceneError, match=".*splits/nosuch.yaml: split file not found"):
         evaluate_main(["--detector", "sift", "--data", str(root), "--split", "nosuch", "--out", str(tmp_path / "e")])
 
 
@@ -265,5 +266,5 @@ def test_a_group_of_seeds_is_one_row_with_intervals_over_seeds_and_pairs(tiny_da
 @pytest.mark.parametrize("item, message", [("pair=", "a group is LABEL=CKPT,CKPT"),
                                            ("=sift", "a group is LABEL=CKPT,CKPT")])
 def test_a_malformed_group_is_refused_in_one_line(item: str, message: str, tmp_path: Path) -> None:
-    with pytest.raises(SystemExit, match=message):
+    with pytest.raises(ConfigError, match=message):
         evaluate_main(["--compare", item, "sift", "--data", str(tmp_path), "--out", str(tmp_path / "e")])

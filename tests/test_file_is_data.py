@@ -192,8 +192,8 @@ def test_a_sweep_refuses_a_cell_and_a_fine_tune_stage_that_name_a_crafted_checkp
         tmp_path: Path, data: Path, capsys: pytest.CaptureFixture) -> None:
     from optuna.trial import TrialState
 
+    from hykey_lit.commands.sweep import main as sweep_main
     from hykey_lit.sweep import load_spec, open_study
-    from hykey_lit.sweep.__main__ import main as sweep_main
     from hykey_lit.sweep.study import cell_of
 
     marker = tmp_path / "PWNED"

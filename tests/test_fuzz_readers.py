@@ -468,7 +468,7 @@ def test_fuzz_sweep_files(sweep_seed: Path, fresh, data: st.DataObject) -> None:
 def test_fuzz_study_databases(sweep_seed: Path, fresh, data: st.DataObject) -> None:
     """A study database mutated in its bytes or in its rows (the JSON Optuna stores) is read by ``status`` and
     ``report`` as data."""
-    from hykey_lit.sweep.__main__ import main as sweep_main
+    from hykey_lit.commands.sweep import main as sweep_main
 
     folder = fresh(sweep_seed)
     spec = yaml.safe_load((folder / "sweep.yaml").read_text())
@@ -529,9 +529,9 @@ def _corpus() -> list[Path]:
 def test_inputs_that_once_failed(case: Path, seeds: dict, sweep_seed: Path, fresh) -> None:
     """Each file of ``fuzz_corpus/<reader>/`` takes the place of that reader's seed (a ``study_sql`` file is a
     statement run on the seed study) and is read again under the same property."""
+    from hykey_lit.commands.sweep import main as sweep_main
     from hykey_lit.data import load_band_stats
     from hykey_lit.sweep import load_spec
-    from hykey_lit.sweep.__main__ import main as sweep_main
 
     reader = case.parent.name
     if reader == "checkpoint":

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from hykey_lit import HyKeyNet, load_detector
+from hykey_lit.checkpoints import CheckpointError
 from hykey_lit.data import open_scene
 from hykey_lit.export import main as export_main
 
@@ -55,7 +56,7 @@ def test_the_onnx_graph_gives_pytorchs_maps_and_keypoints_at_any_size(tiny_data:
 
 
 def test_export_refuses_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    with pytest.raises(SystemExit, match="error: .*nothing.ckpt"):
+    with pytest.raises(CheckpointError, match=".*nothing.ckpt"):
         export_main([str(tmp_path / "nothing.ckpt"), "--onnx", str(tmp_path / "x.onnx")])
     with pytest.raises(SystemExit):
         export_main([str(tmp_path / "nothing.ckpt"), "--to", "reference"])

@@ -63,7 +63,7 @@ def test_pairs_or_seeds_first_when_one_term_alone_is_too_large() -> None:
 @pytest.mark.slow
 def test_sweep_plan_prints_the_replicates_of_each_comparison(tmp_path: Path, tiny_data: dict,
                                                              capsys: pytest.CaptureFixture) -> None:
-    from hykey_lit.sweep.__main__ import main as sweep_main
+    from hykey_lit.commands.sweep import main as sweep_main
     from test_sweep import per_pair_study
 
     spec, _ = per_pair_study(tmp_path, tiny_data, {"A": 0.0, "B": 0.02}, replicates=3, pairs=200, seed_sd=0.01)

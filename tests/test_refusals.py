@@ -141,7 +141,7 @@ def test_symlink_loops_in_a_dataset_are_tolerated_or_refused_naming_them(tmp_pat
 
 def test_sweep_files_are_checked_before_any_trial(tmp_path: Path, capsys: pytest.CaptureFixture,
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
-    from hykey_lit.sweep.__main__ import main as sweep
+    from hykey_lit.commands.sweep import main as sweep
     from hykey_lit.sweep.spec import SweepSpecError, load_spec
 
     base = "name: s\nbase: tiny\nmetric: val/score\nstorage: sqlite:///{db}\nbudget: {{trials: 1}}\n"
@@ -270,7 +270,7 @@ def test_a_fifo_outside_the_split_is_never_opened(tmp_path: Path) -> None:
 
 def test_a_postgres_storage_without_its_driver_names_the_extra(tmp_path: Path, capsys: pytest.CaptureFixture,
                                                                monkeypatch: pytest.MonkeyPatch) -> None:
-    from hykey_lit.sweep.__main__ import main as sweep
+    from hykey_lit.commands.sweep import main as sweep
 
     spec = tmp_path / "s.yaml"
     spec.write_text("name: s\nbase: tiny\nmetric: val/score\nstorage: postgresql+psycopg://u:p@localhost/db\n"

@@ -18,8 +18,8 @@ import yaml
 from optuna.distributions import CategoricalDistribution
 from optuna.trial import TrialState
 
+from hykey_lit.commands.sweep import main as sweep_main
 from hykey_lit.sweep import SweepSpecError, enqueue_grid, load_spec, open_study
-from hykey_lit.sweep.__main__ import main as sweep_main
 from hykey_lit.sweep.report import latex_table, markdown_table, table_rows, write_report
 from hykey_lit.sweep.study import cell_of, encode_params, enqueue_start, trials_by_state
 from hykey_lit.sweep.trial_config import parse_sets, set_dotted, trial_config
@@ -100,7 +100,7 @@ def test_shipped_schedule_and_search_files_load() -> None:
 
 
 def test_shipped_spectral_input_ablation_builds_every_cell(tiny_data: dict) -> None:
-    from hykey_lit.sweep.__main__ import config_problems
+    from hykey_lit.sweep.preflight import config_problems
 
     spec = load_spec(REPO / "ablations" / "spectral_input.yaml")
     cells = [c for c in spec.cells if c.replicate == 0]

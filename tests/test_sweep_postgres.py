@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from optuna.trial import TrialState
 
+from hykey_lit.commands.sweep import main as sweep_main
 from hykey_lit.sweep import load_spec, open_study
-from hykey_lit.sweep.__main__ import main as sweep_main
 from hykey_lit.sweep.study import cell_of
 from test_sweep import GRID_2X2, complete_by_cell, sweep_process, write_sweep
 

@@ -141,7 +141,7 @@ def test_same_seed_gives_identical_files(tiny_data: dict, tmp_path: Path) -> Non
 
 def test_a_dataset_written_by_the_command_is_the_cache_fit_uses(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
     """`python -m hykey_lit.synth --out` into fit's cache folder: fit's DataModule reuses it, no regeneration."""
-    from hykey_lit.synth.__main__ import main
+    from hykey_lit.commands.synth import main
     from hykey_lit.synth.generate import GENERATOR_VERSION
 
     folder = tmp_path / f"synth-tiny-seed0-v{GENERATOR_VERSION}"
@@ -209,7 +209,7 @@ def test_demo_preset_has_the_test_pairs_its_intervals_need() -> None:
     of the demo's comparisons need."""
     import yaml
 
-    from hykey_lit.fit import packaged_config
+    from hykey_lit.configs import packaged_config
     from hykey_lit.synth.generate import PRESETS
 
     data = yaml.safe_load(Path(packaged_config("demo")).read_text())["data"]

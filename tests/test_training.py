@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from hykey_lit import HyKeyNet
+from hykey_lit.config_checks import ConfigError
 from hykey_lit.cpu_backend.descriptor_field import HeadDescriptorField
 from hykey_lit.data import HyKeyDataModule
 from hykey_lit.fit import main as fit_main
@@ -253,7 +254,8 @@ def test_two_process_fit_survives_a_nan_on_one_rank(tiny_data: dict, tmp_path: P
 
 
 def test_gpu_profile_sets_precision_cudnn_and_matmul(monkeypatch: pytest.MonkeyPatch) -> None:
-    from hykey_lit.fit import apply_profile, packaged_config
+    from hykey_lit.configs import packaged_config
+    from hykey_lit.training.profiles import apply_profile
 
     monkeypatch.setattr(torch.backends.cudnn, "benchmark", False)
     before = torch.get_float32_matmul_precision()
@@ -265,7 +267,7 @@ def test_gpu_profile_sets_precision_cudnn_and_matmul(monkeypatch: pytest.MonkeyP
         explicit = {"precision": "32-true"}
         apply_profile("gpu", explicit)
         assert explicit["precision"] == "32-true"  # a precision the config names wins over the profile's
-        with pytest.raises(SystemExit, match="profiles are"):
+        with pytest.raises(ConfigError, match="profiles are"):
             apply_profile("tpu", {})
     finally:
         torch.set_float32_matmul_precision(before)
@@ -314,7 +316,7 @@ def test_val_score_is_the_mean_of_the_planar_metrics_and_pose_maa(monkeypatch: p
 def test_a_second_run_under_the_same_name_refuses_or_replaces(tiny_data: dict, tmp_path: Path) -> None:
     fit_main(_fit_args(tiny_data, tmp_path, "--test", "false"))
     first = sorted(p.name for p in (tmp_path / "tiny" / "checkpoints").glob("*.ckpt"))
-    with pytest.raises(SystemExit, match="holds an earlier run.*--ckpt_path last.*--overwrite true"):
+    with pytest.raises(ConfigError, match="holds an earlier run.*--ckpt_path last.*--overwrite true"):
         fit_main(_fit_args(tiny_data, tmp_path, "--test", "false"))
     assert sorted(p.name for p in (tmp_path / "tiny" / "checkpoints").glob("*.ckpt")) == first  # untouched
     fit_main(_fit_args(tiny_data, tmp_path, "--test", "false", "--overwrite", "true", "--seed_everything", "7"))
@@ -324,7 +326,7 @@ def test_a_second_run_under_the_same_name_refuses_or_replaces(tiny_data: dict, t
 def test_an_unwritable_run_folder_is_one_line(tiny_data: dict, tmp_path: Path) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    with pytest.raises(SystemExit, match="cannot write the run folder"):
+    with pytest.raises(OSError, match="cannot write the run folder"):
         fit_main(_fit_args(tiny_data, blocker, "--test", "false"))
 
 
@@ -346,7 +348,7 @@ def test_bad_checkpoints_are_one_line_naming_the_file(tiny_data: dict, tmp_path:
                           (tmp_path / "missing.ckpt", "no such checkpoint file")):
         with pytest.raises(CheckpointError, match=message):
             read_checkpoint(path)
-        with pytest.raises(SystemExit, match=f"error: {path}: {message}"):
+        with pytest.raises(CheckpointError, match=f"{path}: {message}"):
             evaluate_main(["--detector", str(path), "--data", str(tiny_data["robotic"]), "--out", str(tmp_path / "e")])
     edited = torch.load(good, weights_only=False)
     edited["state_dict"]["network.out_conv.weight"] = torch.zeros(3, 3)
@@ -355,12 +357,12 @@ def test_bad_checkpoints_are_one_line_naming_the_file(tiny_data: dict, tmp_path:
     with pytest.raises(CheckpointError, match="do not fit the network it names"):
         HyKeyLitModule.from_checkpoint(str(bad_weights))
     # resuming a run with another network's checkpoint: one line, before Lightning's page of size mismatches
-    with pytest.raises(SystemExit, match="is not this run's"):
+    with pytest.raises(CheckpointError, match="is not this run's"):
         fit_main(_fit_args(tiny_data, tmp_path / "other", "--test", "false", "--ckpt_path", str(good),
                            "--model.network.init_args.dim", "16"))
-    with pytest.raises(SystemExit, match="--ckpt_path: .*truncated.ckpt: not a readable"):
+    with pytest.raises(CheckpointError, match="--ckpt_path: .*truncated.ckpt: not a readable"):
         fit_main(_fit_args(tiny_data, tmp_path / "other", "--test", "false", "--ckpt_path", str(truncated)))
-    with pytest.raises(SystemExit, match="error: .*notes.ckpt: not a readable"):
+    with pytest.raises(CheckpointError, match=".*notes.ckpt: not a readable"):
         fit_main(_fit_args(tiny_data, tmp_path / "other", "--test", "false", "--model.init_from", str(text)))
 
 
@@ -407,7 +409,7 @@ def test_a_checkpoint_write_on_a_full_disk_leaves_the_previous_file_whole(tmp_pa
 ])
 def test_settings_that_cannot_be_meant_are_refused_with_their_key(tiny_data: dict, tmp_path: Path,
                                                                   setting: tuple, message: str) -> None:
-    with pytest.raises(SystemExit, match=f"error: {message}"):
+    with pytest.raises(ConfigError, match=message):
         fit_main(_fit_args(tiny_data, tmp_path, *setting))
     assert not (tmp_path / "tiny").exists()  # refused before anything is written
 

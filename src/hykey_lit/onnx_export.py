@@ -19,6 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from .checkpoints import CheckpointError, load_network
 from .models.base import DenseKeypointNet
 from .models.dkd import detect_keypoints, sample_descriptors
 from .models.masking import CUBE_BANDS, intensity_mask
@@ -74,3 +75,12 @@ def export_onnx(network: DenseKeypointNet, out: str | Path, top_k: int = 1024,
         if implementation is not None:
             network.implementation = implementation
     return Path(out)
+
+
+def export_onnx_file(checkpoint: str | Path, out: str | Path, top_k: int = 1024) -> Path:
+    """Write ``checkpoint``'s network and detector as ONNX (``onnx_export.py``)."""
+    try:
+        import onnxscript  # noqa: F401 - the exporter needs it
+    except ImportError as exc:
+        raise CheckpointError(f"--onnx needs {exc.name}: pip install -e \".[export]\"") from exc
+    return export_onnx(load_network(checkpoint).network, out, top_k=top_k)

@@ -1,6 +1,6 @@
-"""``python -m hykey_lit.convert``: see ``cli.py``."""
+"""``python -m hykey_lit.convert``: the converter command, ``hykey_lit.commands.convert``."""
 
-from ..cli import run_command
-from .cli import main
+if __name__ == "__main__":
+    from ..commands.convert import cli
 
-run_command(main)
+    cli()

@@ -13,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-from ..fit import run_fit
+from ..training.run import run_fit
 from .spec import SweepSpecError
 from .worker import DIGEST_VARIABLE, config_digest, outcome_record
 

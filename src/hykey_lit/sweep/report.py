@@ -359,7 +359,7 @@ def write_report(spec: SweepSpec, study: optuna.Study, out_dir: Path, log_wandb:
 def _log_summary_run(spec: SweepSpec, study: optuna.Study, rows: list[Row], out_dir: Path, plot_path: Path) -> None:
     import wandb
 
-    from ..fit import wandb_mode
+    from ..training.loggers import wandb_mode
 
     project = next((get_dotted(r.trial.user_attrs.get("config", {}), "wandb.project") for r in rows
                     if r.trial is not None), None) or "hykey"

@@ -22,7 +22,7 @@ from typing import Any
 import optuna
 from optuna.trial import TrialState
 
-from ..fit import FitOutcome, run_fit
+from ..training.run import FitOutcome, run_fit
 from .pruning import OptunaPruning
 from .spec import SweepSpec, load_spec
 from .study import ERROR, INTERRUPTED, cell_of, open_study, trials_by_state
