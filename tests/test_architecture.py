@@ -13,7 +13,7 @@ LAYERS = {
     "errors": 0,
     "config_checks": 1, "atomic": 1, "spectra": 1, "configs": 1, "cli": 1, "progress": 1,
     "geometry": 2, "estimators": 2,
-    "data": 3,
+    "data": 3, "features": 3,
     "models": 4,
     "cpu_backend": 5, "synth": 5, "convert": 5, "losses": 5, "metrics": 5, "viz": 5,
     "checkpoints": 6,

@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 
 from fuzzing import CORPUS, FUZZ, assert_data_only, json_like, mutated_bytes, mutated_text
 from helpers import write_dataset
+from hykey_lit.features import Features
 from hykey_lit.models import HyKeyNet
 
 SMALL = {"channels": (4, 8, 8), "dim": 8}
@@ -507,8 +508,8 @@ def test_fuzz_prediction_cache(tmp_path: Path, data: st.DataObject) -> None:
     rng = np.random.default_rng(0)
     records = [{"source": "robotic", "scene": "K1", "frame0": 3, "frame2": 5, "size": (16, 24),
                 "H_01": np.eye(3), "K0": np.eye(3), "K2": np.eye(3), "R_02": np.eye(3), "t_02": np.ones(3),
-                "pred": [{"keypoints": rng.random((6, 2)), "descriptors": rng.random((6, 8)).astype(np.float32)}
-                         for _ in range(3)]}]
+                "pred": [Features(rng.random((6, 2)), rng.random((6, 8)).astype(np.float32),
+                                  rng.random(6).astype(np.float32), (16, 24)) for _ in range(3)]}]
     folder = Path(tempfile.mkdtemp(dir=tmp_path))
     path = save_predictions(folder / "c.npz", records)
     path.write_bytes(data.draw(mutated_bytes(path.read_bytes())))

@@ -14,7 +14,8 @@ os.environ.setdefault("THP_MEM_ALLOC_ENABLE", "1")
 # (docs/architecture.md); the generator registers with the data layer when the data layer first needs it
 from . import cpu_backend  # noqa: E402, F401 - after the allocator setting above; registered on import
 from .detector import Detector, load_detector  # noqa: E402
+from .features import Features, match  # noqa: E402
 from .models import HyKeyNet, register_network  # noqa: E402
 
-__all__ = ["Detector", "HyKeyNet", "load_detector", "register_network"]
+__all__ = ["Detector", "Features", "HyKeyNet", "load_detector", "match", "register_network"]
 __version__ = "0.1.0"

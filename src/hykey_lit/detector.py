@@ -1,11 +1,13 @@
 """One call from a checkpoint to keypoints, for users' own code::
 
-    from hykey_lit import load_detector
+    from hykey_lit import load_detector, match
     from hykey_lit.data import open_scene
 
     detector = load_detector("runs/demo/checkpoints")  # its best file; or a released checkpoints/hykey/ folder
     found = detector.detect(open_scene("DIR/K4_lap_close_acquisition_...").raw_cube(0), raw=True)
-    found["keypoints"], found["scores"], found["descriptors"]  # (N, 2) px (x, y), (N,), (N, D) unit rows
+    found.keypoints, found.scores, found.descriptors  # (N, 2) px (x, y), (N,), (N, D) unit rows (a Features)
+    other = detector.detect(open_scene("DIR/K4_lap_close_acquisition_...").raw_cube(5), raw=True)
+    match(found, other)  # (M, 2) indices of mutual nearest neighbours
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import torch
 from torch import Tensor
 
 from .checkpoints import load_network
+from .features import Features
 from .models.masking import CUBE_BANDS as N_BANDS
 
 
@@ -50,8 +53,8 @@ class Detector:
         return torch.cat([bands, x[..., N_BANDS:, :, :]], dim=-3) if x.shape[-3] > N_BANDS else bands
 
     @torch.inference_mode()
-    def detect(self, cube: Tensor | np.ndarray, *, raw: bool = False,
-               top_k: int | None = None) -> dict[str, np.ndarray] | list[dict[str, np.ndarray]]:
+    def detect(self, cube: Tensor | np.ndarray | list[Tensor | np.ndarray], *, raw: bool = False,
+               top_k: int | None = None) -> Features | list[Features]:
         """Keypoints of one cube (C, H, W) or a batch (B, C, H, W).
 
         Args:
@@ -60,13 +63,16 @@ class Detector:
             top_k: keypoints per image (default ``self.top_k``).
 
         Returns:
-            For each image ``keypoints`` (N, 2) float32 pixels (x, y), ``scores`` (N,), ``descriptors`` (N, D)
-            float32 unit rows; a dict for one cube, a list for a batch.
+            ``Features`` of numpy arrays: ``keypoints`` (N, 2) float32 pixels (x, y), ``scores`` (N,),
+            ``descriptors`` (N, D) float32 unit rows, ``image_size``; one for a cube, a list for a batch (a
+            (B, C, H, W) array or a list of cubes of one size).
         """
+        if isinstance(cube, (list, tuple)):  # stacked here: torch's tensor of a list of arrays is slow
+            cube = torch.stack([torch.as_tensor(c) for c in cube])
         x = self.normalise(cube) if raw else torch.as_tensor(cube, dtype=torch.float32)
         single = x.dim() == 3
         found = self.network.detect((x[None] if single else x).to(self.device), top_k or self.top_k)
-        out = [{k: f[k].float().cpu().numpy() for k in ("keypoints", "scores", "descriptors")} for f in found]
+        out = [Features(f.keypoints, f.descriptors, f.scores, f.image_size).numpy() for f in found]
         return out[0] if single else out
 
     def __repr__(self) -> str:

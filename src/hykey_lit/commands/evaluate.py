@@ -26,7 +26,7 @@ from ..config_checks import ConfigError, positive_int
 from ..estimators import DEFAULT_POSE_ESTIMATOR, DEFAULT_POSE_THRESHOLD_PX, POSE_ESTIMATORS, pose_estimator
 from ..evaluation import EvalConfig, evaluate, make_detector
 from ..evaluation.compare import per_pair
-from ..evaluation.detectors import CHECKPOINT_HELP, DETECTOR_HELP, detector_option
+from ..evaluation.detectors import CHECKPOINT_HELP, DETECTOR_HELP, LearnedDetector, detector_option
 from ..evaluation.protocols import PROTOCOLS, resolve_protocol
 from ..evaluation.tables import TABLE_COLUMNS, differences_table, format_table, mean_overall
 
@@ -102,9 +102,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         runs = []
         for k, spec in enumerate(members):
             detector = make_detector(spec, protocol.top_k, args.device)
-            if hasattr(detector, "bf16"):
+            tested = None
+            if isinstance(detector, LearnedDetector):
                 detector.bf16 = protocol.bf16_autocast
-            tested = getattr(detector, "tested_top_k", None)
+                tested = detector.tested_top_k
             if tested is not None and args.top_k is None and tested != protocol.top_k:
                 print(f"notice: {detector.name}: fit tested it with {tested} keypoints (model.eval_top_k), the "
                       f"{protocol.name} protocol uses {protocol.top_k}; --top-k {tested} gives fit's table")

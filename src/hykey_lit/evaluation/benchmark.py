@@ -25,6 +25,7 @@ from ..metrics.scoring import PairScores
 from ..progress import progress_bar
 from ..viz import match_figure, pseudo_rgb
 from .correspondence import exact_match_precision_recall
+from .detectors import EvaluatedDetector
 from .prediction_cache import UnusableCache, load_predictions, save_predictions
 
 CACHE_VERSION = 4  # part of the cache key: a new value never reads an older cache
@@ -136,7 +137,7 @@ def _datasets(config: EvalConfig, with_rgb: bool = False, stack_rgb: bool = Fals
     return out
 
 
-def export_predictions(detector: Any, config: EvalConfig, cache_dir: Path, overwrite: bool = False,
+def export_predictions(detector: EvaluatedDetector, config: EvalConfig, cache_dir: Path, overwrite: bool = False,
                        progress: bool = True) -> list[dict[str, Any]]:
     """Detections for every evaluation pair, from the cache when the detector, config and data match.
 
@@ -150,8 +151,7 @@ def export_predictions(detector: Any, config: EvalConfig, cache_dir: Path, overw
         except UnusableCache as err:
             print(f"notice: {path}: not a usable prediction cache ({err}); computing the predictions again")
     records = []
-    rgb = getattr(detector, "modality", "hsi") == "rgb"
-    stack = getattr(detector, "stack_rgb", False)
+    rgb, stack = detector.modality == "rgb", detector.stack_rgb
     jobs = [(source, ds, i) for source, ds, indices in _datasets(config, rgb, stack) for i in indices]
     for source, ds, i in progress_bar(jobs, desc=f"evaluate {detector.name}", unit="pair", disable=not progress):
         sample = ds[(i, 0)]
@@ -185,10 +185,10 @@ def _usable(records: list[dict[str, Any]], config: EvalConfig) -> list[dict[str,
     return records
 
 
-def with_detector_band_stats(detector: Any, config: EvalConfig, out: Path) -> EvalConfig:
+def with_detector_band_stats(detector: EvaluatedDetector, config: EvalConfig, out: Path) -> EvalConfig:
     """The config with the band stats the detector was trained on (written to ``out/band_stats.npz``), unless
     the config names a file."""
-    stats = getattr(detector, "band_stats", None)
+    stats = detector.band_stats
     if config.band_stats is not None or stats is None:
         return config
     from ..data import save_band_stats
@@ -200,12 +200,12 @@ def with_detector_band_stats(detector: Any, config: EvalConfig, out: Path) -> Ev
               f"own {own[0]} is not used (--band-stats {own[0]} uses it)")
 
     path = out / "band_stats.npz"
-    key = "reflectance" if getattr(detector, "radiometric", False) else "raw"
-    save_band_stats(path, **{key: stats}, meta={"from": str(getattr(detector, "path", detector.name))})
+    key = "reflectance" if detector.radiometric else "raw"
+    save_band_stats(path, **{key: stats}, meta={"from": str(detector.path or detector.name)})
     return replace(config, band_stats=str(path))
 
 
-def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = False, figures: bool = True,
+def evaluate(detector: EvaluatedDetector, config: EvalConfig, out: Path, overwrite: bool = False, figures: bool = True,
              progress: bool = True, estimator: RelativePoseEstimator | None = None) -> dict[str, Any]:
     """Run the benchmark; returns ``{"overall": {...}, "scenes": {scene: {...}}, "estimator": {...}}`` and writes
     files to ``out``. ``estimator``: the relative pose's (default: OpenCV's USAC-MAGSAC at 1 px)."""
@@ -222,13 +222,13 @@ def evaluate(detector: Any, config: EvalConfig, out: Path, overwrite: bool = Fal
         scene = rec["scene"]
         planar.setdefault(scene, PlanarMetrics(THRESHOLDS))
         p0, p1 = rec["pred"][0], rec["pred"][1]
-        matches = detector.match(p0["descriptors"], p1["descriptors"])
+        matches = detector.match(p0, p1)
         scores.planar(torch.from_numpy(p0["keypoints"]), torch.from_numpy(p1["keypoints"]),
                       torch.from_numpy(rec["H_01"]), rec["size"], [planar["overall"], planar[scene]],
                       matches=torch.from_numpy(matches), scene=scene, frame0=rec["frame0"])
         if "frame2" in rec:
             p2 = rec["pred"][2]
-            m = detector.match(p0["descriptors"], p2["descriptors"])
+            m = detector.match(p0, p2)
             pose.setdefault(scene, PoseMetrics())
             scores.pose(p0["keypoints"], p2["keypoints"], m, rec["K0"], rec["K2"], rec["R_02"], rec["t_02"],
                         [pose["overall"], pose[scene]], scene=scene, frame0=rec["frame0"], frame2=rec["frame2"])
@@ -275,15 +275,15 @@ def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
         writer.writerows(rows)
 
 
-def _figures(detector: Any, config: EvalConfig, records: list[dict[str, Any]], pose_rows: list[dict[str, Any]],
-             folder: Path) -> None:
+def _figures(detector: EvaluatedDetector, config: EvalConfig, records: list[dict[str, Any]],
+             pose_rows: list[dict[str, Any]], folder: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     folder.mkdir(parents=True, exist_ok=True)
-    datasets = {s: ds for s, ds, _ in _datasets(config, stack_rgb=getattr(detector, "stack_rgb", False))}
+    datasets = {s: ds for s, ds, _ in _datasets(config, stack_rgb=detector.stack_rgb)}
     done: set[str] = set()
     for rec in records:
         if rec["scene"] in done:
@@ -295,12 +295,12 @@ def _figures(detector: Any, config: EvalConfig, records: list[dict[str, Any]], p
         sample = ds[(index, 0)]
         p0, p1 = rec["pred"][0], rec["pred"][1]
         match_figure(pseudo_rgb(sample["image0"]), pseudo_rgb(sample["image1"]), p0["keypoints"], p1["keypoints"],
-                     detector.match(p0["descriptors"], p1["descriptors"]), homography=rec["H_01"],
+                     detector.match(p0, p1), homography=rec["H_01"],
                      name=f"{detector.name} planar", path=str(folder / f"planar_{rec['scene']}.png"))
         if "frame2" in rec:
             p2 = rec["pred"][2]
             match_figure(pseudo_rgb(sample["image0"]), pseudo_rgb(sample["image2"]), p0["keypoints"],
-                         p2["keypoints"], detector.match(p0["descriptors"], p2["descriptors"]),
+                         p2["keypoints"], detector.match(p0, p2),
                          pose=(rec["K0"], rec["K2"], rec["R_02"], rec["t_02"]), threshold=2.5,
                          name=f"{detector.name} real pair", path=str(folder / f"real_{rec['scene']}.png"))
     if pose_rows:

@@ -1,18 +1,41 @@
 """Detectors under evaluation: a checkpoint of ``fit`` (HyKey, HS-ALIKE, HSSPN) or OpenCV's SIFT / ORB on a
-pseudo-RGB rendering of the cube. Each detects keypoints and descriptors and matches them its own way."""
+pseudo-RGB rendering of the cube. Each is an ``EvaluatedDetector``: it detects ``Features`` and matches them
+with ``hykey_lit.match`` (cosine for float descriptors, Hamming for ORB's bits)."""
 
 from __future__ import annotations
 
 import hashlib
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import cv2
 import numpy as np
 import torch
 
-from ..geometry import hamming_distance, match_mnn, mnn_of_distances
+from ..data import BandStats
+from ..features import Features, match
 from ..viz import pseudo_rgb
+
+
+class EvaluatedDetector(Protocol):
+    """What the benchmark, ``infer`` and ``track`` ask of a detector."""
+
+    name: str
+    modality: str  # "hsi": it reads the cubes; "rgb": the registered RGB camera frames
+    stack_rgb: bool  # the views are the bands with the RGB frame stacked after them (a ``camera`` model)
+    band_stats: BandStats | None  # the normalisation it was trained with (None: the data's own)
+    radiometric: bool
+    path: Path | None  # the checkpoint file (None: a classical detector)
+
+    def identity(self) -> dict[str, Any]:
+        """Everything that decides its detections (the prediction cache's key)."""
+        ...
+
+    def detect(self, cubes: list[torch.Tensor]) -> list[Features]:
+        ...
+
+    def match(self, f0: Features, f1: Features) -> np.ndarray:
+        ...
 
 
 class LearnedDetector:
@@ -27,7 +50,7 @@ class LearnedDetector:
         # the normalisation the network was trained with (None: the file does not say, e.g. a released one)
         self.band_stats = self.detector.band_stats if self.detector.stats_from_checkpoint else None
         self.radiometric = self.detector.radiometric
-        self.top_k, self.device = top_k, device
+        self.top_k, self.device, self.modality = top_k, device, "hsi"
         tested = self.detector.hyper_parameters.get("eval_top_k")  # fit's test budget, where the file records it
         self.tested_top_k = tested if isinstance(tested, int) and not isinstance(tested, bool) else None
         self.bf16 = False  # bf16 autocast of the network on a GPU (``evaluate --protocol reference``)
@@ -45,14 +68,14 @@ class LearnedDetector:
         return {"kind": "checkpoint", "sha1": digest, "top_k": self.top_k, **({"bf16": True} if self.bf16 else {})}
 
     @torch.inference_mode()
-    def detect(self, cubes: list[torch.Tensor]) -> list[dict[str, np.ndarray]]:
+    def detect(self, cubes: list[torch.Tensor]) -> list[Features]:
         device_type = torch.device(self.device).type
         with torch.autocast(device_type, dtype=torch.bfloat16, enabled=self.bf16 and device_type == "cuda"):
             found = self.detector.detect(torch.stack(cubes))
-        return [{"keypoints": f["keypoints"].astype(np.float64), "descriptors": f["descriptors"]} for f in found]
+        return [Features(f.keypoints.astype(np.float64), f.descriptors, f.scores, f.image_size) for f in found]
 
-    def match(self, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
-        return match_mnn(torch.from_numpy(d0), torch.from_numpy(d1)).numpy()
+    def match(self, f0: Features, f1: Features) -> np.ndarray:
+        return match(f0, f1)
 
 
 class ClassicalDetector:
@@ -69,12 +92,13 @@ class ClassicalDetector:
             raise ValueError(f"modality must be hsi or rgb, got {modality!r}")
         self.kind, self.top_k, self.modality = kind, top_k, modality
         self.name = kind if modality == "hsi" else f"{kind}-rgb"
+        self.stack_rgb, self.band_stats, self.radiometric, self.path = False, None, False, None
         self._cv = cv2.SIFT_create(nfeatures=top_k) if kind == "sift" else cv2.ORB_create(nfeatures=top_k)
 
     def identity(self) -> dict[str, Any]:
         return {"kind": self.kind, "modality": self.modality, "top_k": self.top_k, "opencv": cv2.__version__}
 
-    def detect(self, cubes: list[torch.Tensor]) -> list[dict[str, np.ndarray]]:
+    def detect(self, cubes: list[torch.Tensor]) -> list[Features]:
         out = []
         for cube in cubes:
             if cube.shape[0] == 3:  # a registered RGB frame in [0, 1]
@@ -84,22 +108,16 @@ class ClassicalDetector:
             grey = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
             kps, desc = self._cv.detectAndCompute(grey, None)
             points = np.array([k.pt for k in kps], dtype=np.float64).reshape(-1, 2)
+            responses = np.array([k.response for k in kps], dtype=np.float32)
             if desc is None:
                 desc = np.zeros((0, 128), np.float32) if self.kind == "sift" else np.zeros((0, 32), np.uint8)
             if self.kind == "sift":
                 desc = desc / np.maximum(np.linalg.norm(desc, axis=1, keepdims=True), 1e-12)
-            out.append({"keypoints": points, "descriptors": desc})
+            out.append(Features(points, desc, responses, (int(cube.shape[-2]), int(cube.shape[-1]))))
         return out
 
-    def match(self, d0: np.ndarray, d1: np.ndarray) -> np.ndarray:
-        if len(d0) == 0 or len(d1) == 0:
-            return np.zeros((0, 2), np.int64)
-        if self.kind == "sift":
-            return match_mnn(torch.from_numpy(d0.astype(np.float32)),
-                                          torch.from_numpy(d1.astype(np.float32))).numpy()
-        index = mnn_of_distances(hamming_distance(d0, d1)[None])[0][0].numpy()
-        rows = np.flatnonzero(index >= 0)
-        return np.stack([rows, index[rows]], axis=1).astype(np.int64)
+    def match(self, f0: Features, f1: Features) -> np.ndarray:
+        return match(f0, f1)
 
 
 CLASSICAL = ("sift", "orb", "sift-rgb", "orb-rgb")

@@ -14,28 +14,30 @@ import torch
 
 from ..config_checks import ConfigError
 from ..data import PairDataset, open_scene
+from ..features import Features
 from ..metrics import PlanarMetrics, PoseMetrics
 from ..metrics.scoring import PairScores
 from ..viz import match_figure, pseudo_rgb
+from .detectors import EvaluatedDetector
 
 
-def infer_pair(detector: Any, scene_dir: str | Path, index: int, pair: str = "planar", step: int = 25,
+def infer_pair(detector: EvaluatedDetector, scene_dir: str | Path, index: int, pair: str = "planar", step: int = 25,
                threshold: float = 3.0, out: str | Path = "matches.png", band_stats: str | None = None
                ) -> dict[str, float]:
     """Detect, match and draw one pair; returns the numbers of the title. The cube is normalised with
     ``band_stats`` (a file), else with the stats the detector was trained on, else the camera's."""
-    stats = band_stats if band_stats is not None else getattr(detector, "band_stats", None)
+    stats = band_stats if band_stats is not None else detector.band_stats
     scene = open_scene(scene_dir, check_values=False, band_stats=stats)
     if not 0 <= index < len(scene):
         raise ConfigError(f"--index {index}: the scene {scene.name} has frames 0 to {len(scene) - 1}")
     real = pair == "real"
     dataset = PairDataset([scene], source=scene.kind, with_partner=real, warp="paper", augment_strength=0.0,
-                          partner_offset=step, seed=43, stack_rgb=getattr(detector, "stack_rgb", False))
+                          partner_offset=step, seed=43, stack_rgb=detector.stack_rgb)
     sample = dataset[(index, 0)]
     other = sample["image2"] if real else sample["image1"]
     p0, p1 = detector.detect([sample["image0"], other])
-    m = detector.match(p0["descriptors"], p1["descriptors"])
-    name = getattr(detector, "name", "detector")
+    m = detector.match(p0, p1)
+    name = detector.name
     geometry = {"pose": tuple(sample[k].double().numpy() for k in ("K0", "K2", "R_02", "t_02"))} if real else \
         {"homography": sample["H_01"].double().numpy()}
     detail = f"(real motion, frames {sample['frame0']}-{sample['frame2']})" if real else ""
@@ -49,7 +51,7 @@ def infer_pair(detector: Any, scene_dir: str | Path, index: int, pair: str = "pl
     return {"keypoints0": len(p0["keypoints"]), "keypoints1": len(p1["keypoints"]), "matches": len(m), **numbers}
 
 
-def _pair_row(p0: dict[str, Any], p1: dict[str, Any], matches: np.ndarray, sample: dict[str, Any],
+def _pair_row(p0: Features, p1: Features, matches: np.ndarray, sample: dict[str, Any],
               real: bool) -> dict[str, float]:
     """The pair's row from the scoring core that validation, test and ``evaluate`` use (``metrics/scoring.py``):
     Rep / MS / MMA / MHA at every threshold for a planar pair, the pose error for a real one."""

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..atomic import atomic_write
 from ..data.formats.errors import NPY_ERRORS
+from ..features import Features
 
 FORMAT = "hykey_lit-predictions-1"
 _POSE_ARRAYS = {"K0": (3, 3), "K2": (3, 3), "R_02": (3, 3)}  # t_02 is (3,) or (3, 1)
@@ -43,8 +44,10 @@ def save_predictions(path: Path, records: list[dict[str, Any]]) -> Path:
             if key in rec:
                 arrays[f"r{i}.{key}"] = np.asarray(rec[key], np.float64)
         for j, found in enumerate(rec["pred"]):
-            arrays[f"r{i}.pred{j}.keypoints"] = np.asarray(found["keypoints"])
-            arrays[f"r{i}.pred{j}.descriptors"] = np.asarray(found["descriptors"])
+            arrays[f"r{i}.pred{j}.keypoints"] = np.asarray(found.keypoints)
+            arrays[f"r{i}.pred{j}.descriptors"] = np.asarray(found.descriptors)
+            if found.scores is not None:
+                arrays[f"r{i}.pred{j}.scores"] = np.asarray(found.scores)
     arrays["meta"] = np.array(json.dumps({"format": FORMAT, "records": meta}))
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)
@@ -119,7 +122,9 @@ def _record(archive: Any, names: set[str], i: int, scalars: Any) -> dict[str, An
     for j in range(views):
         points = _array(archive, names, f"r{i}.pred{j}.keypoints", "f", (None, 2))
         desc = _array(archive, names, f"r{i}.pred{j}.descriptors", "fu", (len(points), None))
-        pred.append({"keypoints": points, "descriptors": desc})
+        scores = _array(archive, names, f"r{i}.pred{j}.scores", "f", (len(points),)) \
+            if f"r{i}.pred{j}.scores" in names else None
+        pred.append(Features(points, desc, scores, rec["size"]))
     rec["pred"] = pred
     return rec
 

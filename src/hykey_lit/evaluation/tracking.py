@@ -26,6 +26,7 @@ import torch
 
 from ..config_checks import ConfigError
 from ..geometry.camera import project_with_depth
+from .detectors import EvaluatedDetector
 
 SURVIVAL_AGES = (1, 2, 5, 10, 20)
 
@@ -161,15 +162,15 @@ def _finite(values: dict[int, float]) -> dict[str, float | None]:
     return {str(n): v if np.isfinite(v) else None for n, v in values.items()}
 
 
-def track_scene(detector: Any, scene_dir: str | Path, out: str | Path, frames: int | None = None, step: int = 1,
-                fps: float = 8.0, video: bool = True, progress: bool = True) -> dict[str, Any]:
+def track_scene(detector: EvaluatedDetector, scene_dir: str | Path, out: str | Path, frames: int | None = None,
+                step: int = 1, fps: float = 8.0, video: bool = True, progress: bool = True) -> dict[str, Any]:
     """Track through ``scene_dir`` (every ``step``-th frame, the first ``frames`` of them) and write the outputs
     to ``out``; returns the summary."""
     from ..data import open_scene
     from ..progress import progress_bar
     from ..viz import pseudo_rgb
 
-    stats = getattr(detector, "band_stats", None)
+    stats = detector.band_stats
     scene = open_scene(scene_dir, check_values=False, band_stats=stats)
     indices = list(range(0, len(scene), step))[:frames]
     if len(indices) < 2:
@@ -177,17 +178,16 @@ def track_scene(detector: Any, scene_dir: str | Path, out: str | Path, frames: i
                           "needed")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    keypoints, descriptors, images = [], [], []
-    stack = getattr(detector, "stack_rgb", False)
-    rgb = getattr(detector, "modality", "hsi") == "rgb"
+    keypoints, found_all, images = [], [], []
+    stack, rgb = detector.stack_rgb, detector.modality == "rgb"
     for i in progress_bar(indices, desc=f"track {scene.name}", unit="frame", disable=not progress):
         cube = scene.cube(i)
         view = scene.rgb(i) if rgb else (torch.cat([cube, scene.rgb(i)]) if stack else cube)
         (found,) = detector.detect([view])
-        keypoints.append(found["keypoints"])
-        descriptors.append(found["descriptors"])
+        keypoints.append(found.keypoints)
+        found_all.append(found)
         images.append(pseudo_rgb(cube))
-    matches = [detector.match(descriptors[f], descriptors[f + 1]) for f in range(len(indices) - 1)]
+    matches = [detector.match(found_all[f], found_all[f + 1]) for f in range(len(indices) - 1)]
     tracks = chain_tracks(keypoints, matches)
     ground_truth = scene.has_depth and scene.has_poses and scene.K is not None
     if ground_truth:
@@ -198,7 +198,7 @@ def track_scene(detector: Any, scene_dir: str | Path, out: str | Path, frames: i
     frame_ids = [scene.frame_ids[i] for i in indices]
     _write_csv(out / "tracks.csv", tracks, frame_ids)
     alive = survival(tracks, SURVIVAL_AGES, len(indices))
-    name = getattr(detector, "name", "detector")
+    name = detector.name
     _plot(out / "survival.png", {name: alive}, "share of tracks alive", f"{scene.name}: track survival")
     summary: dict[str, Any] = {
         "detector": name, "scene": scene.name, "frames": len(indices), "step": step, "tracks": len(tracks),

@@ -6,6 +6,7 @@ from __future__ import annotations
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from ..features import Features
 from .dkd import detect_keypoints, sample_descriptors
 from .masking import CUBE_BANDS, intensity_mask
 
@@ -75,18 +76,20 @@ class DenseKeypointNet(nn.Module):
         padded, valid = self.pad_and_mask(x)
         return self.finish(*self.dense(padded), valid)
 
-    def detect(self, x: Tensor, top_k: int | None = None) -> list[dict[str, Tensor]]:
-        """One dict per image: ``keypoints`` (N, 2) pixels (x, y), ``scores`` (N,), ``descriptors`` (N, D),
-        ``dispersity`` (N,); N <= top_k (points that are not a positive NMS peak are dropped)."""
+    def detect(self, x: Tensor, top_k: int | None = None) -> list[Features]:
+        """One ``Features`` per image, of tensors: ``keypoints`` (N, 2) pixels (x, y), ``scores`` (N,),
+        ``descriptors`` (N, D), ``dispersity`` (N,); N <= top_k (points that are not a positive NMS peak are
+        dropped)."""
         return self.extract(self(x), top_k)
 
-    def extract(self, outputs: dict[str, Tensor], top_k: int | None = None) -> list[dict[str, Tensor]]:
+    def extract(self, outputs: dict[str, Tensor], top_k: int | None = None) -> list[Features]:
         """``detect`` on already computed dense outputs."""
         found = detect_keypoints(outputs["scores"], top_k or self.top_k, self.radius, self.temperature)
         descriptors = sample_descriptors(outputs["descriptors"], found.keypoints)
+        size = (int(outputs["scores"].shape[-2]), int(outputs["scores"].shape[-1]))
         per_image = []
         for i in range(found.keypoints.shape[0]):
             keep = found.valid[i]
-            per_image.append({"keypoints": found.keypoints[i][keep], "scores": found.scores[i][keep],
-                              "descriptors": descriptors[i][keep], "dispersity": found.dispersity[i][keep]})
+            per_image.append(Features(found.keypoints[i][keep], descriptors[i][keep], found.scores[i][keep], size,
+                                      found.dispersity[i][keep]))
         return per_image
