@@ -6,11 +6,10 @@ from __future__ import annotations
 import math
 
 from ..metrics.intervals import significant_leads
+from ..metrics.names import HEADLINE
 from .compare import PerPair, difference, interval
 
-TABLE_COLUMNS = [("planar/rep_auc", "Rep AUC"), ("planar/ms_auc", "MS AUC"), ("planar/mma_auc", "MMA AUC"),
-                 ("planar/mha_auc", "MHA AUC"), ("pose/maa@5", "mAA@5"), ("pose/maa@10", "mAA@10"),
-                 ("pose/maa@20", "mAA@20")]
+TABLE_COLUMNS = [(m.key, m.label) for m in HEADLINE]  # the paper's Tables 2 and 3 (metrics/names.py)
 
 
 def _value(metrics: dict[str, float], key: str) -> float | None:

@@ -16,6 +16,7 @@ from typing import Any
 import yaml
 
 from ..config_checks import ConfigError
+from ..metrics.names import CATALOGUE, REPORT_DEFAULT, logged_metrics
 
 SCALES = ("tiny", "demo", "paper")
 REPORT_LAYOUTS = ("terms", "schedule", "params")
@@ -72,19 +73,10 @@ class ReportMetric:
     scale: float = 1.0
 
 
-# Test metrics a sweep file's ``report.metrics`` can name by label (or give as {label, key, scale}). Runs log every
-# rate as a fraction; the report shows them in percent (scale 100). mAA is the paper's (share of pairs); the two
-# pose AUCs are the literature's (SuperGlue, LightGlue, glue-factory) and the
-# reference code's 1-degree trapezoid (docs/metrics.md).
-METRIC_CATALOGUE = {m.label: m for m in (
-    *(ReportMetric(f"{name} AUC", f"test/planar/{key}_auc", 100.0) for key, name in
-      (("rep", "Rep"), ("ms", "MS"), ("mma", "MMA"), ("mha", "MHA"))),
-    *(ReportMetric(f"H AUC@{t}px", f"test/planar/h_auc@{t}", 100.0) for t in (1, 3, 5)),
-    *(ReportMetric(f"mAA@{t}", f"test/pose/maa@{t}", 100.0) for t in (5, 10, 20)),
-    *(ReportMetric(f"pose AUC@{t} (literature)", f"test/pose/auc_exact@{t}", 100.0) for t in (5, 10, 20)),
-    *(ReportMetric(f"pose AUC@{t} (reference, 1 deg)", f"test/pose/auc_1deg@{t}", 100.0) for t in (5, 10, 20)),
-)}
-DEFAULT_REPORT_METRICS = tuple(METRIC_CATALOGUE[label] for label in ("Rep AUC", "MS AUC", "mAA@10"))
+# Test metrics a sweep file's ``report.metrics`` can name by label (or give as {label, key, scale}): the
+# registry's catalogue (``metrics/names.py``), as the runs log them in test.
+METRIC_CATALOGUE = {label: ReportMetric(m.label, m.logged("test"), m.scale) for label, m in CATALOGUE.items()}
+DEFAULT_REPORT_METRICS = tuple(METRIC_CATALOGUE[m.label] for m in REPORT_DEFAULT)
 
 
 @dataclass(frozen=True)
@@ -362,14 +354,8 @@ def _number(path: Path, key: str, value: Any) -> float:
 
 
 def logged_test_metrics() -> set[str]:
-    """Every ``test/...`` key a run logs (the planar and pose metric classes' keys and the score)."""
-    from ..metrics import CORNER_THRESHOLDS, POSE_THRESHOLDS, THRESHOLDS
-
-    planar = {f"{k}@{t:g}" for k in ("rep", "ms", "mma", "mha") for t in THRESHOLDS}
-    planar |= {f"{k}_auc" for k in ("rep", "ms", "mma", "mha")} | {f"h_auc@{t:g}" for t in CORNER_THRESHOLDS}
-    planar |= {"pairs", "matches_per_pair"}
-    pose = {f"{k}@{t:g}" for k in ("maa", "auc_exact", "auc_1deg") for t in POSE_THRESHOLDS} | {"pairs", "failures"}
-    return {f"test/planar/{k}" for k in planar} | {f"test/pose/{k}" for k in pose} | {"test/score"}
+    """Every ``test/...`` key a run logs (``metrics/names.py``)."""
+    return logged_metrics("test")
 
 
 def _check_logged(path: Path, where: str, key: str) -> None:
