@@ -70,3 +70,10 @@ def test_load_detector_refuses_an_argument_it_does_not_take(tmp_path: Path) -> N
     assert load_detector(ckpt, top_k=12).top_k == 12
     with pytest.raises(TypeError, match="topk"):
         load_detector(ckpt, topk=12)  # a misspelling is never swallowed
+
+
+@pytest.mark.parametrize("module", ["convert", "sweep", "synth", "data.stats", "data.convert"])
+def test_every_command_still_runs_under_its_module_name(module: str) -> None:
+    done = subprocess.run([sys.executable, "-m", f"hykey_lit.{module}", "--help"], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0 and done.stdout.startswith("usage: python -m hykey_lit."), done.stderr

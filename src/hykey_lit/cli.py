@@ -76,3 +76,12 @@ def run_command(main: Callable[[], Any]) -> NoReturn:
         print(f"error: {message}", file=sys.stderr)
         sys.exit(REFUSAL_STATUS)
     sys.exit(result if isinstance(result, int) else 0)
+
+
+def command_entry(main: Callable[[], Any]) -> Callable[[], NoReturn]:
+    """A command's ``cli``: its ``main`` run inside the boundary (``python -m`` and the console scripts)."""
+    def cli() -> NoReturn:
+        run_command(main)
+
+    cli.__doc__ = f"``{main.__module__}.main`` inside the error boundary."
+    return cli

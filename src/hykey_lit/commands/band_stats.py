@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cli import command_entry
 from ..data.formats.normalisation import save_band_stats
 from ..data.formats.scene import discover_scenes, open_scene
 from ..data.stats import compute_band_stats
@@ -39,11 +40,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     print(f"wrote {args.out}: lo {np.round(stats.lo, 3).tolist()}\n  hi {np.round(stats.hi, 3).tolist()}")
 
 
-def cli() -> None:
-    """``python -m hykey_lit.data.stats`` and ``hykey-band-stats``."""
-    from ..cli import run_command
-
-    run_command(main)
+cli = command_entry(main)
 
 
 if __name__ == "__main__":

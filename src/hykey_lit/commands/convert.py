@@ -23,6 +23,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from ..cli import command_entry
 from ..config_checks import ConfigError
 from ..convert.scenes import auto_gain, describe, plan_scenes, write_scenes, write_splits_and_stats
 from ..data.formats.errors import SceneError
@@ -71,11 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def cli() -> None:
-    """``python -m hykey_lit.convert`` and ``hykey-convert``."""
-    from ..cli import run_command
-
-    run_command(main)
+cli = command_entry(main)
 
 
 if __name__ == "__main__":

@@ -22,11 +22,12 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from ..cli import command_entry
 from ..config_checks import ConfigError, positive_int
 from ..estimators import DEFAULT_POSE_ESTIMATOR, DEFAULT_POSE_THRESHOLD_PX, POSE_ESTIMATORS, pose_estimator
 from ..evaluation import EvalConfig, evaluate, make_detector
 from ..evaluation.compare import per_pair
-from ..evaluation.detectors import CHECKPOINT_HELP, DETECTOR_HELP, LearnedDetector, detector_option
+from ..evaluation.detectors import LearnedDetector, add_detector_options, detector_option
 from ..evaluation.protocols import PROTOCOLS, resolve_protocol
 from ..evaluation.tables import TABLE_COLUMNS, differences_table, format_table, mean_overall
 
@@ -53,9 +54,7 @@ def detector_groups(items: list[str]) -> list[tuple[str | None, list[str]]]:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(prog="python -m hykey_lit.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    group = parser.add_mutually_exclusive_group(required=True)
-    group.add_argument("--checkpoint", help=CHECKPOINT_HELP)
-    group.add_argument("--detector", help=DETECTOR_HELP)
+    group = add_detector_options(parser)
     group.add_argument("--compare", nargs="+", help="several detectors (checkpoints or classical names), one table")
     parser.add_argument("--data", required=True, help="a dataset root (or a folder with robotic/ and invivo/)")
     parser.add_argument("--split", default="test", help="a split name (test, val, train) or the path of a split "
@@ -143,11 +142,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     return everything
 
 
-def cli() -> None:
-    """``python -m hykey_lit.evaluate`` and ``hykey-evaluate``."""
-    from ..cli import run_command
-
-    run_command(main)
+cli = command_entry(main)
 
 
 if __name__ == "__main__":

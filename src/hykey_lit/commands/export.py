@@ -19,6 +19,7 @@ import argparse
 from pathlib import Path
 
 from ..checkpoints.release_export import export_reference
+from ..cli import command_entry
 from ..config_checks import positive_int
 from ..evaluation.detectors import CHECKPOINT_HELP
 
@@ -65,11 +66,7 @@ def main(argv: list[str] | None = None) -> Path:
     return path
 
 
-def cli() -> None:
-    """``python -m hykey_lit.export`` and ``hykey-export``."""
-    from ..cli import run_command
-
-    run_command(main)
+cli = command_entry(main)
 
 
 if __name__ == "__main__":

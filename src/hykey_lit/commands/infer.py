@@ -13,19 +13,17 @@ from __future__ import annotations
 
 import argparse
 
+from ..cli import command_entry
 from ..config_checks import positive_int
 from ..evaluation import make_detector
-from ..evaluation.detectors import CHECKPOINT_HELP
+from ..evaluation.detectors import add_detector_options
 from ..evaluation.one_pair import check_image_path, infer_pair
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
     parser = argparse.ArgumentParser(prog="python -m hykey_lit.infer", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--checkpoint", help=CHECKPOINT_HELP)
-    source.add_argument("--detector", choices=["sift", "orb"], help="a classical detector: sift, orb (the cube's "
-                                                                     "pseudo-RGB)")
+    add_detector_options(parser, "a classical detector: sift, orb (the cube's pseudo-RGB)", ["sift", "orb"])
     parser.add_argument("--scene", required=True, help="a scene folder")
     parser.add_argument("--index", type=int, default=0, help="position of the frame in the scene")
     parser.add_argument("--pair", choices=["planar", "real"], default="planar")
@@ -43,11 +41,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
                       args.band_stats)
 
 
-def cli() -> None:
-    """``python -m hykey_lit.infer`` and ``hykey-infer``."""
-    from ..cli import run_command
-
-    run_command(main)
+cli = command_entry(main)
 
 
 if __name__ == "__main__":

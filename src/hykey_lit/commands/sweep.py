@@ -15,6 +15,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+from ..cli import command_entry
 from ..config_checks import ConfigError
 from ..sweep.launch import prepare_data, spawn_workers
 from ..sweep.preflight import config_problems
@@ -144,11 +145,7 @@ def _main(argv: list[str] | None = None) -> int:
     return code
 
 
-def cli() -> None:
-    """``python -m hykey_lit.sweep`` and ``hykey-sweep``."""
-    from ..cli import run_command
-
-    run_command(main)
+cli = command_entry(main)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from ..cli import command_entry
 from ..synth.generate import PRESETS, generate
 
 
@@ -33,11 +34,7 @@ def main(argv: list[str] | None = None) -> None:
           f"--data.invivo_root {roots['invivo']}")
 
 
-def cli() -> None:
-    """``python -m hykey_lit.synth`` and ``hykey-synth``."""
-    from ..cli import run_command
-
-    run_command(main)
+cli = command_entry(main)
 
 
 if __name__ == "__main__":

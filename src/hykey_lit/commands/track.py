@@ -21,9 +21,10 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from ..cli import command_entry
 from ..config_checks import positive_int
 from ..evaluation import make_detector
-from ..evaluation.detectors import CHECKPOINT_HELP, DETECTOR_HELP, detector_option
+from ..evaluation.detectors import add_detector_options, detector_option
 from ..evaluation.tracking import track_scene
 
 
@@ -31,9 +32,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     parser = argparse.ArgumentParser(prog="python -m hykey_lit.track", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    which = parser.add_mutually_exclusive_group(required=True)
-    which.add_argument("--checkpoint", help=CHECKPOINT_HELP)
-    which.add_argument("--detector", help=DETECTOR_HELP)
+    add_detector_options(parser)
     parser.add_argument("--scene", required=True, help="a scene folder")
     parser.add_argument("--out", help="output folder (default runs/track/<scene>-<detector>)")
     parser.add_argument("--frames", type=positive_int, default=None, help="track the first N frames (default all)")
@@ -57,11 +56,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     return summary
 
 
-def cli() -> None:
-    """``python -m hykey_lit.track`` and ``hykey-track``."""
-    from ..cli import run_command
-
-    run_command(main)
+cli = command_entry(main)
 
 
 if __name__ == "__main__":

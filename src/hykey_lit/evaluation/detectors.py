@@ -4,6 +4,7 @@ with ``hykey_lit.match`` (cosine for float descriptors, Hamming for ORB's bits).
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 from pathlib import Path
 from typing import Any, Protocol
@@ -124,6 +125,16 @@ CLASSICAL = ("sift", "orb", "sift-rgb", "orb-rgb")
 CHECKPOINT_HELP = "a checkpoint file or folder (fit's or the release's)"
 DETECTOR_HELP = ("a classical detector: sift, orb (the cube's pseudo-RGB), sift-rgb, orb-rgb (the registered RGB "
                  "frames)")
+
+
+def add_detector_options(parser: argparse.ArgumentParser, detector_help: str = DETECTOR_HELP,
+                         choices: list[str] | None = None) -> argparse._MutuallyExclusiveGroup:
+    """``--checkpoint CKPT`` or ``--detector NAME`` (one of them required): the one spelling of every command;
+    returns the group, to which a command may add its own alternatives (``evaluate --compare``)."""
+    group = parser.add_mutually_exclusive_group(required=True)
+    group.add_argument("--checkpoint", help=CHECKPOINT_HELP)
+    group.add_argument("--detector", choices=choices, help=detector_help)
+    return group
 
 
 def detector_option(checkpoint: str | None, detector: str | None, prog: str) -> str:

@@ -1,16 +1,6 @@
-"""Keypoints tracked frame to frame through a scene: the library of ``python -m hykey_lit.track``.
-
-Each frame is detected on its own; consecutive frames are matched by the detector's own rule (mutual nearest
-descriptors), and a match continues the track its first point belongs to: a track ends at the first frame where
-its point has no match (``chain_tracks``). Written to the output folder: ``tracks.csv`` (one row per track and
-frame), ``tracks.gif`` (the video with every live track of 3 frames or more drawn with its recent path),
-``survival.png`` (the share of tracks alive n frames after they start), and ``summary.json``.
-
-With ground truth (depth and poses, as the generated scenes have), each track's **drift**: the distance in pixels
-between its point in frame f and the true reprojection into frame f of its first point (through the first frame's
-depth and the relative pose), by the track's age; ``drift.png`` plots its median. A scene without depth or poses
-is tracked and drawn all the same, without drift (said once).
-"""
+"""Keypoints tracked frame to frame through a scene, with their survival and, where the scene has depth and
+poses, their drift from the true reprojection: the library of ``python -m hykey_lit.track`` (whose help,
+``commands/track.py``, describes the outputs)."""
 
 from __future__ import annotations
 
