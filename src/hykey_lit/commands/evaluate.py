@@ -30,6 +30,7 @@ from ..evaluation.compare import per_pair
 from ..evaluation.detectors import LearnedDetector, add_detector_options, detector_option
 from ..evaluation.protocols import PROTOCOLS, resolve_protocol
 from ..evaluation.tables import TABLE_COLUMNS, differences_table, format_table, mean_overall
+from ..models.dkd import SUBPIXEL
 
 
 def detector_groups(items: list[str]) -> list[tuple[str | None, list[str]]]:
@@ -77,6 +78,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                              "poselib (LO-RANSAC with refinement; pip install poselib)")
     parser.add_argument("--estimator-threshold", type=float, default=DEFAULT_POSE_THRESHOLD_PX, metavar="PX",
                         help="its inlier threshold in pixels (default 1)")
+    parser.add_argument("--subpixel", choices=SUBPIXEL, default="soft-argmax",
+                        help="a checkpoint's sub-pixel refinement at test time: soft-argmax (DKD's, the paper's) or "
+                             "quadratic (the log score's parabola at each peak)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--overwrite", action="store_true", help="recompute cached predictions")
     parser.add_argument("--no-figures", action="store_true")
@@ -100,7 +104,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for label, members in groups:
         runs = []
         for k, spec in enumerate(members):
-            detector = make_detector(spec, protocol.top_k, args.device)
+            detector = make_detector(spec, protocol.top_k, args.device, args.subpixel)
             tested = None
             if isinstance(detector, LearnedDetector):
                 detector.bf16 = protocol.bf16_autocast

@@ -26,6 +26,7 @@ from ..config_checks import positive_int
 from ..evaluation import make_detector
 from ..evaluation.detectors import add_detector_options, detector_option
 from ..evaluation.tracking import track_scene
+from ..models.dkd import SUBPIXEL
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -40,10 +41,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--top-k", type=positive_int, default=512, help="keypoints per frame")
     parser.add_argument("--fps", type=float, default=8.0, help="frames per second of tracks.gif")
     parser.add_argument("--no-video", action="store_true", help="skip tracks.gif")
+    parser.add_argument("--subpixel", choices=SUBPIXEL, default="soft-argmax",
+                        help="a checkpoint's sub-pixel refinement: soft-argmax (DKD's) or quadratic")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--no-progress", dest="progress", action="store_false")
     args = parser.parse_args(argv)
-    detector = make_detector(detector_option(args.checkpoint, args.detector, "track"), args.top_k, args.device)
+    detector = make_detector(detector_option(args.checkpoint, args.detector, "track"), args.top_k, args.device,
+                             args.subpixel)
     out = Path(args.out) if args.out else Path("runs") / "track" / f"{Path(args.scene).name}-{detector.name}"
     summary = track_scene(detector, args.scene, out, args.frames, args.step, args.fps, not args.no_video,
                           args.progress)

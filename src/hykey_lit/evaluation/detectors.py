@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 import torch
 
+from ..config_checks import ConfigError
 from ..data import BandStats
 from ..features import Features, match
 from ..viz import pseudo_rgb
@@ -43,10 +44,16 @@ class LearnedDetector:
     """A checkpoint file or folder of ``python -m hykey_lit.fit`` or of the HyKey release; MNN matching of unit
     descriptors."""
 
-    def __init__(self, checkpoint: str | Path, top_k: int = 1024, device: str = "cpu") -> None:
+    def __init__(self, checkpoint: str | Path, top_k: int = 1024, device: str = "cpu",
+                 subpixel: str = "soft-argmax") -> None:
         from ..detector import Detector
+        from ..models.dkd import SUBPIXEL
 
+        if subpixel not in SUBPIXEL:
+            raise ConfigError(f"--subpixel {subpixel!r}: one of {', '.join(SUBPIXEL)}")
         self.detector = Detector(checkpoint, device=device, top_k=top_k)
+        self.subpixel = subpixel
+        self.detector.network.subpixel = subpixel
         self.network, self.path, self.layout = self.detector.network, self.detector.path, self.detector.layout
         # the normalisation the network was trained with (None: the file does not say, e.g. a released one)
         self.band_stats = self.detector.band_stats if self.detector.stats_from_checkpoint else None
@@ -66,7 +73,9 @@ class LearnedDetector:
 
     def identity(self) -> dict[str, Any]:
         digest = hashlib.sha1(self.path.read_bytes()).hexdigest()[:16]
-        return {"kind": "checkpoint", "sha1": digest, "top_k": self.top_k, **({"bf16": True} if self.bf16 else {})}
+        # a setting at its default adds no key: caches written before the setting existed stay valid
+        return {"kind": "checkpoint", "sha1": digest, "top_k": self.top_k, **({"bf16": True} if self.bf16 else {}),
+                **({"subpixel": self.subpixel} if self.subpixel != "soft-argmax" else {})}
 
     @torch.inference_mode()
     def detect(self, cubes: list[torch.Tensor]) -> list[Features]:
@@ -149,11 +158,13 @@ def detector_option(checkpoint: str | None, detector: str | None, prog: str) -> 
     return detector
 
 
-def make_detector(spec: str, top_k: int = 1024, device: str = "cpu") -> LearnedDetector | ClassicalDetector:
-    """``sift``, ``orb`` (on the cube's pseudo-RGB), ``sift-rgb``, ``orb-rgb`` (registered RGB) or a checkpoint."""
+def make_detector(spec: str, top_k: int = 1024, device: str = "cpu",
+                  subpixel: str = "soft-argmax") -> LearnedDetector | ClassicalDetector:
+    """``sift``, ``orb`` (on the cube's pseudo-RGB), ``sift-rgb``, ``orb-rgb`` (registered RGB) or a checkpoint
+    (``subpixel``: its keypoints' refinement, ``models/dkd.py``)."""
     name = spec.lower()
     if name in ("sift", "orb"):
         return ClassicalDetector(name, top_k)
     if name in ("sift-rgb", "orb-rgb"):
         return ClassicalDetector(name[:-4], top_k, modality="rgb")
-    return LearnedDetector(spec, top_k, device)
+    return LearnedDetector(spec, top_k, device, subpixel)

@@ -23,6 +23,9 @@ class DenseKeypointNet(nn.Module):
     mask_min: float
     mask_max: float
     pad_multiple = 1
+    # the detection's sub-pixel refinement (``dkd.SUBPIXEL``): a test-time choice (``evaluate --subpixel``), not a
+    # weight or a constructor argument, so every checkpoint loads under either
+    subpixel = "soft-argmax"
     def set_input_view(self, view: nn.Module) -> None:
         """``model.input`` other than hsi: ``view`` maps the 16-band cube to the network's ``bands`` input
         channels (a submodule, ``input_view``: its buffers are saved with the weights)."""
@@ -84,7 +87,8 @@ class DenseKeypointNet(nn.Module):
 
     def extract(self, outputs: dict[str, Tensor], top_k: int | None = None) -> list[Features]:
         """``detect`` on already computed dense outputs."""
-        found = detect_keypoints(outputs["scores"], top_k or self.top_k, self.radius, self.temperature)
+        found = detect_keypoints(outputs["scores"], top_k or self.top_k, self.radius, self.temperature,
+                                 subpixel=self.subpixel)
         descriptors = sample_descriptors(outputs["descriptors"], found.keypoints)
         size = (int(outputs["scores"].shape[-2]), int(outputs["scores"].shape[-1]))
         per_image = []

@@ -131,14 +131,43 @@ def _window_offsets(radius: int, device: torch.device, dtype: torch.dtype) -> Te
     return torch.stack([dx.reshape(-1), dy.reshape(-1)], dim=-1)
 
 
+SUBPIXEL = ("soft-argmax", "quadratic")
+
+
+def quadratic_offsets(scores: Tensor, row: Tensor, col: Tensor) -> Tensor:
+    """(B, K, 2) sub-pixel offsets (dx, dy) of the peaks at (``row``, ``col``) (B, K): per axis, the vertex of the
+    parabola through the log scores one pixel either side (exact for a Gaussian peak, as SIFT's and SuperPoint's
+    descendants refine theirs), clamped to [-0.5, 0.5]; 0 where the three values are not a maximum.
+
+    Written here: kornia's sub-pixel refiners (``ConvQuadInterp3d``, ``ConvSoftArgmax2d``) work on dense maps and
+    scale space, not on the k peaks DKD keeps."""
+    b, _, h, w = scores.shape
+    logs = torch.log(scores[:, 0].clamp_min(1e-12).to(torch.promote_types(scores.dtype, torch.float32)))
+    flat = logs.flatten(1)
+
+    def at(dr: int, dc: int) -> Tensor:
+        r = (row + dr).clamp(0, h - 1)
+        c = (col + dc).clamp(0, w - 1)
+        return flat.gather(1, r * w + c)
+
+    centre = at(0, 0)
+    out = []
+    for before, after in ((at(0, -1), at(0, 1)), (at(-1, 0), at(1, 0))):
+        curvature = before - 2 * centre + after
+        step = 0.5 * (before - after) / torch.where(curvature < 0, curvature, torch.full_like(curvature, -1.0))
+        out.append(torch.where(curvature < 0, step, torch.zeros_like(step)).clamp(-0.5, 0.5))
+    return torch.stack(out, dim=-1)
+
+
 def detect_keypoints(
     scores: Tensor,
     top_k: int,
     radius: int = 2,
     temperature: float = 0.1,
     score_threshold: float = 0.0,
+    subpixel: str = "soft-argmax",
 ) -> DetectedKeypoints:
-    """Detect top-k keypoints with soft-argmax refinement, batched.
+    """Detect top-k keypoints with sub-pixel refinement, batched.
 
     Args:
         scores: (B, 1, H, W) score map in [0, 1] (masked already). Gradients flow from the returned positions,
@@ -147,7 +176,12 @@ def detect_keypoints(
         radius: NMS and soft-argmax radius (window 2r + 1).
         temperature: soft-argmax temperature.
         score_threshold: an NMS peak must score above this to be ``valid``.
+        subpixel: ``"soft-argmax"`` (DKD's, the paper's; what training uses) or ``"quadratic"`` (the log-score
+            parabola's vertex, ``quadratic_offsets``: a test-time refinement; the dispersity stays the
+            soft-argmax's).
     """
+    if subpixel not in SUBPIXEL:
+        raise ValueError(f"subpixel must be one of {SUBPIXEL}, got {subpixel!r}")
     if scores.dim() != 4 or scores.shape[1] != 1:
         raise ValueError(f"detect_keypoints expects a (B, 1, H, W) score map, got {tuple(scores.shape)}")
     if top_k < 1:
@@ -182,5 +216,7 @@ def detect_keypoints(
     spread = ((offsets.view(1, 1, -1, 2) - residual.unsqueeze(2)) / radius).pow(2).sum(-1)
     dispersity = (weights * spread).sum(-1)
     keypoints = torch.stack([col, row], dim=-1).to(coord_dtype) + residual
+    if subpixel == "quadratic":
+        keypoints = torch.stack([col, row], dim=-1).to(coord_dtype) + quadratic_offsets(scores, row, col)
     keypoint_scores = sample_map(scores, keypoints)[..., 0]
     return DetectedKeypoints(keypoints, keypoint_scores, dispersity, valid)
