@@ -84,8 +84,10 @@ def _doors(evil: Path, data: Path, tmp: Path) -> dict[str, tuple[Callable[[], ob
     fit = _fit_args(data, tmp / "runs")
     table = {
         "load_detector": (lambda: load_detector(evil), []),
-        "evaluate --detector": (None, ["--detector", str(evil), "--data", str(data), "--out", str(tmp / "eval"),
-                                       "--step", "1", "--no-figures"]),
+        "evaluate --checkpoint": (None, ["--checkpoint", str(evil), "--data", str(data), "--out", str(tmp / "eval"),
+                                         "--step", "1", "--no-figures"]),
+        "evaluate --compare": (None, ["--compare", str(evil), "sift", "--data", str(data), "--out",
+                                      str(tmp / "eval"), "--step", "1", "--no-figures"]),
         "infer": (None, ["--checkpoint", str(evil), "--scene", scene, "--out", str(tmp / "m.png")]),
         "track": (None, ["--checkpoint", str(evil), "--scene", scene, "--out", str(tmp / "track"), "--no-video"]),
         "export --onnx": (None, [str(evil), "--onnx", str(tmp / "x.onnx")]),
@@ -93,15 +95,15 @@ def _doors(evil: Path, data: Path, tmp: Path) -> dict[str, tuple[Callable[[], ob
         "fit --model.init_from": (None, [*fit, "--model.init_from", str(evil)]),
         "fit --ckpt_path": (None, [*fit, "--ckpt_path", str(evil)]),
     }
-    mains = {"evaluate --detector": evaluate_main, "infer": infer_main, "track": track_main,
-             "export --onnx": export_main, "export --to reference": export_main,
+    mains = {"evaluate --checkpoint": evaluate_main, "evaluate --compare": evaluate_main, "infer": infer_main,
+             "track": track_main, "export --onnx": export_main, "export --to reference": export_main,
              "fit --model.init_from": fit_main, "fit --ckpt_path": fit_main}
     return {door: ((lambda m=mains[door], a=argv: m(a)) if fn is None else fn, argv)
             for door, (fn, argv) in table.items()}
 
 
-DOORS = ["load_detector", "evaluate --detector", "infer", "track", "export --onnx", "export --to reference",
-         "fit --model.init_from", "fit --ckpt_path"]
+DOORS = ["load_detector", "evaluate --checkpoint", "evaluate --compare", "infer", "track", "export --onnx",
+         "export --to reference", "fit --model.init_from", "fit --ckpt_path"]
 
 
 @pytest.mark.parametrize("door", DOORS)
