@@ -285,11 +285,14 @@ def _text_case(root: Path, relative: str, data: st.DataObject) -> None:
     file.write_text(data.draw(mutated_text(file.read_text())), encoding="utf-8", errors="replace")
 
 
+@pytest.mark.parametrize("relative", ["calibration/HSI/calibration_data.xml", "K1_*/hsi_poses.csv"],
+                         ids=["calibration_data.xml", "hsi_poses.csv"])
 @FUZZ
 @given(data=st.data())
-def test_fuzz_calibration_xml(seeds: dict, fresh, data: st.DataObject) -> None:
+def test_fuzz_scene_text_files(relative: str, seeds: dict, fresh, data: st.DataObject) -> None:
+    """The OpenCV FileStorage calibration and the pose CSV, mutated as text, read by ``open_scene``."""
     root = fresh(seeds["data"])
-    _text_case(root, "calibration/HSI/calibration_data.xml", data)
+    _text_case(root, relative, data)
     assert_data_only(lambda: _read_scene(root), root)
 
 
@@ -301,14 +304,6 @@ def test_fuzz_stereo_calibration_xml(seeds: dict, fresh, data: st.DataObject) ->
     path = fresh(seeds["stereo"])
     path.write_text(data.draw(mutated_text(path.read_text())), encoding="utf-8", errors="replace")
     assert_data_only(lambda: read_stereo_calibration(path), path.parent)
-
-
-@FUZZ
-@given(data=st.data())
-def test_fuzz_pose_csv(seeds: dict, fresh, data: st.DataObject) -> None:
-    root = fresh(seeds["data"])
-    _text_case(root, "K1_*/hsi_poses.csv", data)
-    assert_data_only(lambda: _read_scene(root), root)
 
 
 @FUZZ
