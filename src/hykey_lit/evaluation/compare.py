@@ -8,11 +8,9 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-import numpy as np
+from ..metrics.intervals import Interval, PairValues, pair_kind, pair_value, runs_difference, runs_interval
 
-from ..metrics.intervals import Interval, hierarchical_bootstrap, pair_kind, pair_value, paired_difference
-
-PerPair = dict[tuple[str, ...], float]
+PerPair = PairValues
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -34,24 +32,11 @@ def per_pair(out_dir: Path, key: str) -> PerPair:
     return {tuple(r[c] for c in ids): scale * value for r in rows if (value := pair_value(key, r)) is not None}
 
 
-def _stacked(runs: list[PerPair], keys: list[tuple[str, ...]]) -> np.ndarray:
-    return np.array([[run[k] for k in keys] for run in runs])
-
-
-def _shared(*groups: list[PerPair]) -> list[tuple[str, ...]]:
-    runs = [run for group in groups for run in group]
-    return sorted(set.intersection(*(set(run) for run in runs))) if runs else []
-
-
 def interval(runs: list[PerPair]) -> Interval | None:
     """Over the seeds (the runs) and the pairs every run was evaluated on."""
-    keys = _shared(runs)
-    return hierarchical_bootstrap(_stacked(runs, keys)) if keys else None
+    return runs_interval(runs)
 
 
 def difference(a: list[PerPair], b: list[PerPair]) -> Interval | None:
     """Paired on the pairs both detectors (all their runs) were evaluated on."""
-    keys = _shared(a, b)
-    if not keys:
-        return None
-    return paired_difference(_stacked(a, keys), _stacked(b, keys))
+    return runs_difference(a, b)

@@ -130,3 +130,30 @@ def significant_leads(ranked: Sequence[T], lead: Callable[[T, T], Interval | Non
         interval = lead(ranked[i], ranked[i + 1]) if i + 1 < len(ranked) else None
         out.append(ranked[i] if interval is not None and interval.low > 0 else None)
     return out[0], out[1] if out[0] is not None else None
+
+
+# -- runs of per-pair values: one dict per run, {pair id: value} ------------------------------------------------
+PairValues = dict[tuple[str, ...], float]
+
+
+def stack_shared(*groups: Sequence[PairValues]) -> list[np.ndarray] | None:
+    """Per group a (runs, pairs) array of its runs' values on the pairs every run of every group has, in the
+    order of the sorted pair ids; None where no pair is shared. The one way ``evaluate --compare`` and the
+    sweeps' report line their runs up."""
+    runs = [run for group in groups for run in group]
+    keys = sorted(set.intersection(*(set(run) for run in runs))) if runs else []
+    if not keys:
+        return None
+    return [np.array([[run[k] for k in keys] for run in group]) for group in groups]
+
+
+def runs_interval(runs: Sequence[PairValues]) -> Interval | None:
+    """The mean's interval over the runs (seeds) and the pairs they share."""
+    stacked = stack_shared(runs)
+    return None if stacked is None else hierarchical_bootstrap(stacked[0])
+
+
+def runs_difference(a: Sequence[PairValues], b: Sequence[PairValues]) -> Interval | None:
+    """The paired difference of two groups of runs on the pairs all of them share."""
+    stacked = stack_shared(a, b)
+    return None if stacked is None else paired_difference(*stacked)

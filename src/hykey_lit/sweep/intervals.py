@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from optuna.trial import FrozenTrial
 
-from ..metrics.intervals import Interval, hierarchical_bootstrap, pair_kind, pair_value, paired_difference
+from ..metrics.intervals import Interval, pair_kind, pair_value, runs_difference, runs_interval, stack_shared
 from .spec import ReportMetric, SweepSpecError
 
 PairKey = tuple[str, str, str, str]  # kind, source, scene, frame0
@@ -36,26 +36,34 @@ def read_pairs(trial: FrozenTrial) -> dict[PairKey, dict[str, str]] | None:
     return _read(str(path), path.stat().st_mtime_ns)
 
 
+def _pair_values(metric: ReportMetric, table: dict[PairKey, dict[str, str]]) -> dict[PairKey, float]:
+    """One run's {pair: value} of the metric, times its scale, on the pairs of the metric's kind."""
+    kind = pair_kind(metric.key)
+    return {k: value * metric.scale for k, row in table.items()
+            if k[0] == kind and (value := pair_value(metric.key, row)) is not None}
+
+
+def _runs(metric: ReportMetric, trials: list[FrozenTrial]) -> list[dict[PairKey, float]] | None:
+    """Every replicate's per-pair values; None when a run kept none or the metric is no mean over pairs."""
+    tables = [read_pairs(t) for t in trials]
+    if pair_kind(metric.key) is None or not tables or any(t is None for t in tables):
+        return None
+    return [_pair_values(metric, t) for t in tables]
+
+
 def shared_values(metric: ReportMetric, *cells: list[FrozenTrial]) -> list[np.ndarray] | None:
     """Per cell a (replicates, pairs) array of the metric's per-pair values (times its scale), on the pairs every
     replicate of every cell was tested on; None when a run kept no per-pair values or the metric is no mean
     over pairs."""
-    kind = pair_kind(metric.key)
-    runs = [[read_pairs(t) for t in trials] for trials in cells]
-    if kind is None or any(not r or any(x is None for x in r) for r in runs):
-        return None
-    keys = sorted(set.intersection(*(set(x) for r in runs for x in r)))
-    keys = [k for k in keys if k[0] == kind]
-    if not keys:
-        return None
-    return [np.array([[pair_value(metric.key, x[k]) for k in keys] for x in r]) * metric.scale for r in runs]
+    runs = [_runs(metric, trials) for trials in cells]
+    return None if any(r is None for r in runs) else stack_shared(*runs)
 
 
 def cell_interval(metric: ReportMetric, trials: list[FrozenTrial]) -> Interval | None:
-    values = shared_values(metric, trials)
-    return None if values is None else hierarchical_bootstrap(values[0])
+    runs = _runs(metric, trials)
+    return None if runs is None else runs_interval(runs)
 
 
 def difference_interval(metric: ReportMetric, a: list[FrozenTrial], b: list[FrozenTrial]) -> Interval | None:
-    values = shared_values(metric, a, b)
-    return None if values is None else paired_difference(*values)
+    runs_a, runs_b = _runs(metric, a), _runs(metric, b)
+    return None if runs_a is None or runs_b is None else runs_difference(runs_a, runs_b)
