@@ -181,6 +181,12 @@ def test_a_split_is_a_name_or_the_path_of_a_split_file_of_either_form(tiny_data:
     by_name = evaluate_main([*argv, "--split", "test", "--out", str(tmp_path / "a")])
     by_path = evaluate_main([*argv, "--split", str(release_form), "--out", str(tmp_path / "b")])
     assert by_path["sift"]["overall"] == by_name["sift"]["overall"]
+    # the file's scenes are part of the cache key: rewritten under the same path, it is read again
+    other = yaml.safe_load((root / "splits" / "val.yaml").read_text())
+    other = other["scenes"] if isinstance(other, dict) else other
+    release_form.write_text(yaml.safe_dump({"spectral": {"acquisition_folders": other}}))
+    again = evaluate_main([*argv, "--split", str(release_form), "--out", str(tmp_path / "b")])
+    assert {s for s in again["sift"]["scenes"]} == set(other) != set(test)
     with pytest.raises(SceneError, match=".*nowhere/test_set.yaml: split file not found"):
         evaluate_main([*argv, "--split", str(tmp_path / "nowhere" / "test_set.yaml"), "--out", str(tmp_path / "c")])
 

@@ -15,7 +15,7 @@ from typing import Any, Literal
 import torch
 from torch import nn
 
-from ..models.registry import UnregisteredNetwork, build_registered, network_class
+from ..models.registry import UnregisteredNetwork, build_registered, class_path, network_class
 from .errors import CheckpointError
 from .pickle_guard import RefusedGlobal, contains_stand_ins, guarded_load
 from .reference import is_reference_state, network_args, reference_to_hykey
@@ -113,8 +113,7 @@ def checkpoint_layout(ckpt: dict[str, Any]) -> Layout:
 
 def network_spec(network: nn.Module) -> dict[str, Any]:
     """class_path + init_args of a network, stored in checkpoints so that they rebuild it."""
-    cls = type(network)
-    return {"class_path": f"{cls.__module__}.{cls.__qualname__}", "init_args": dict(getattr(network, "init_args", {}))}
+    return {"class_path": class_path(type(network)), "init_args": dict(getattr(network, "init_args", {}))}
 
 
 def build_network(spec: dict[str, Any], where: str = "network_spec",

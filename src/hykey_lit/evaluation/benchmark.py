@@ -17,6 +17,7 @@ import torch
 
 from ..atomic import atomic_write_text
 from ..data import HyKeyDataModule, SceneError, discover_scenes, open_scene, read_splits
+from ..data.formats.splits import read_split, split_path
 from ..data.pairs.samplers import evenly_spaced
 from ..estimators import RelativePoseEstimator
 from ..metrics import THRESHOLDS, PlanarMetrics, PoseMetrics
@@ -108,15 +109,19 @@ def _file_print(path: Path, name: str) -> bytes:
 
 
 def _cache_key(identity: dict[str, Any], config: EvalConfig) -> str:
-    """Every input of a prediction: the detector, the config, the data's files and a band stats file's content
-    (one outside the dataset, ``--band-stats``, can be rewritten under the same name)."""
+    """Every input of a prediction: the detector, the config, the data's files, and the content of a band stats
+    file and of a split file given by its path (files outside the dataset, rewritten under the same name)."""
     stats = None
     if config.band_stats is not None and Path(config.band_stats).is_file():
         # the arrays, not the file's bytes: an .npz written anew holds the time of writing
         with np.load(config.band_stats, allow_pickle=False) as data:
             stats = hashlib.sha1(b"".join(k.encode() + data[k].tobytes() for k in sorted(data.files))).hexdigest()
+    # the scenes it lists in its order (the order of the pairs), not its bytes: the fingerprint reads their files
+    split = split_path(config.split)
+    scenes = read_split(split) if split is not None else None
     blob = json.dumps({"detector": identity, "config": asdict(config), "version": CACHE_VERSION,
-                       "data": data_fingerprint(config.data, config.split), "band_stats": stats}, sort_keys=True)
+                       "data": data_fingerprint(config.data, config.split), "band_stats": stats,
+                       **({"split_scenes": scenes} if scenes is not None else {})}, sort_keys=True)
     return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 

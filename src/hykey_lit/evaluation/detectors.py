@@ -163,8 +163,6 @@ def make_detector(spec: str, top_k: int = 1024, device: str = "cpu",
     """``sift``, ``orb`` (on the cube's pseudo-RGB), ``sift-rgb``, ``orb-rgb`` (registered RGB) or a checkpoint
     (``subpixel``: its keypoints' refinement, ``models/dkd.py``)."""
     name = spec.lower()
-    if name in ("sift", "orb"):
-        return ClassicalDetector(name, top_k)
-    if name in ("sift-rgb", "orb-rgb"):
-        return ClassicalDetector(name[:-4], top_k, modality="rgb")
+    if name in CLASSICAL:
+        return ClassicalDetector(name.removesuffix("-rgb"), top_k, modality="rgb" if name.endswith("-rgb") else "hsi")
     return LearnedDetector(spec, top_k, device, subpixel)
