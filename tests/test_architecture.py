@@ -195,3 +195,27 @@ def test_metric_names_are_defined_once() -> None:
     spelled = [str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py") if p.name != "names.py"
                and any(f'"{m.label}"' in p.read_text() for m in HEADLINE)]
     assert not spelled, f"metric labels spelled outside metrics/names.py: {spelled}"
+
+
+def test_tables_intervals_and_per_pair_files_are_each_written_once() -> None:
+    """The table renderer (its marks), the bootstrap and the reading of per-pair files live in one module each;
+    ``evaluate``, ``fit`` and the sweeps import them from there."""
+    owners = {"<u>{": "metrics/table.py", r"\underline": "metrics/table.py",
+              "[:, :, None], pairs[:, None, :]]": "metrics/intervals.py", "csv.DictReader": None}
+    found: dict[str, list[str]] = {k: [] for k in owners}
+    for path in PACKAGE.rglob("*.py"):
+        text = path.read_text()
+        for needle in owners:
+            if needle in text:
+                found[needle].append(str(path.relative_to(PACKAGE)))
+    for needle, owner in owners.items():
+        if owner is not None:
+            assert found[needle] == [owner], (needle, found[needle])
+    readers = [p for p in found["csv.DictReader"] if "test_pairs" in (PACKAGE / p).read_text()
+               or "planar.csv" in (PACKAGE / p).read_text()]
+    assert readers == ["metrics/pair_files.py"], readers
+    graph = imports()
+    for user in ("hykey_lit.evaluation.tables", "hykey_lit.sweep.report", "hykey_lit.training.test_table"):
+        assert "hykey_lit.metrics.table" in graph[user], user
+    for user in ("hykey_lit.evaluation.compare", "hykey_lit.sweep.intervals"):
+        assert "hykey_lit.metrics.pair_files" in graph[user], user

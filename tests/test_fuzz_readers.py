@@ -517,6 +517,30 @@ def test_fuzz_prediction_cache(tmp_path: Path, data: st.DataObject) -> None:
 
 
 # -- the inputs that once failed, kept ---------------------------------------------------------------------------
+@FUZZ
+@given(data=st.data())
+def test_fuzz_per_pair_files(tmp_path: Path, data: st.DataObject) -> None:
+    """``test_pairs.csv`` of a run folder (read by the sweeps' report) and ``planar.csv`` / ``pose.csv`` of an
+    evaluate folder (read by ``--compare``), mutated as text, through the reader and the intervals over them."""
+    from hykey_lit.metrics.intervals import runs_interval
+    from hykey_lit.metrics.pair_files import pair_values, read_pair_file
+
+    folder = Path(tempfile.mkdtemp(dir=tmp_path))
+    name = data.draw(st.sampled_from(["test_pairs.csv", "planar.csv", "pose.csv"]))
+    planar = ",".join(f"{m}@{t}" for m in ("rep", "ms", "mma", "mha") for t in (1, 3, 5, 10, 20))
+    rows = ["kind,source,scene,frame0,frame2," + planar + ",error_deg",
+            "planar,,s1,3,," + ",".join(["0.5"] * 20) + ",", "pose,,s1,3,6," + ",".join([""] * 20) + ",4.5"]
+    path = folder / name
+    path.write_text(data.draw(mutated_text("\n".join(rows) + "\n")), encoding="utf-8", errors="replace")
+
+    def read() -> None:
+        table = read_pair_file(path)
+        for key in ("planar/mma_auc", "planar/rep@3", "pose/maa@10"):
+            runs_interval([pair_values(table, key)])
+
+    assert_data_only(read, folder)
+
+
 def _corpus() -> list[Path]:
     return sorted(p for p in CORPUS.glob("*/*") if p.is_file() and p.suffix != ".md")
 

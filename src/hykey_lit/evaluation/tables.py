@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import math
 
-from ..metrics.intervals import significant_leads
+from ..metrics.intervals import Interval, runs_difference, runs_interval
 from ..metrics.names import HEADLINE
-from .compare import PerPair, difference, interval
+from ..metrics.table import Cell, Table, ranked_column
+from .compare import PerPair
 
 TABLE_COLUMNS = [(m.key, m.label) for m in HEADLINE]  # the paper's Tables 2 and 3 (metrics/names.py)
 
@@ -22,46 +23,24 @@ def _value(metrics: dict[str, float], key: str) -> float | None:
 
 def format_table(rows: dict[str, dict[str, float]], markdown: bool = True,
                  pairs: dict[str, dict[str, list[PerPair]]] | None = None) -> str:
-    """Rows of detectors in the layout of the paper's Tables 2 and 3; best bold, second underlined.
+    """Rows of detectors in the layout of the paper's Tables 2 and 3; best bold, second underlined
+    (``metrics.table``; ``markdown=False``: no marks).
 
     With ``pairs`` (per detector and column, the per-pair values) each number gets ± the half-width of its 95%
     interval, and a lead is bold / underlined only when its paired interval over the next detector excludes zero.
     """
-    header = ["detector"] + [name for _, name in TABLE_COLUMNS]
-    ranks: dict[str, list[float]] = {}
+    names = list(rows)
+    columns = []
     for key, _ in TABLE_COLUMNS:
-        ranks[key] = sorted({v for m in rows.values() if (v := _value(m, key)) is not None}, reverse=True)
-    leads = {key: _leads(rows, pairs, key) for key, _ in TABLE_COLUMNS} if pairs else {}
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
-    for name, metrics in rows.items():
-        cells = [name]
-        for key, _ in TABLE_COLUMNS:
-            v = _value(metrics, key)
-            if v is None:
-                cells.append("–")
-                continue
-            width = interval(pairs[name][key]) if pairs and pairs.get(name, {}).get(key) else None
-            text = f"{v:.2f}" if width is None else f"{v:.2f} ± {width.half_width:.2f}"
-            if pairs:
-                first, second = leads[key]
-                is_first, is_second = name == first, name == second
-            else:
-                is_first = len(rows) > 1 and bool(ranks[key]) and v == ranks[key][0]
-                is_second = len(rows) > 2 and len(ranks[key]) > 1 and v == ranks[key][1]
-            if markdown and is_first:
-                text = f"**{text}**"
-            elif markdown and is_second:
-                text = f"<u>{text}</u>"
-            cells.append(text)
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        values = [_value(rows[n], key) for n in names]
+        intervals = [runs_interval(pairs[n][key]) if pairs and pairs.get(n, {}).get(key) else None for n in names]
 
+        def lead(i: int, j: int, key: str = key) -> Interval | None:
+            return runs_difference(pairs[names[i]][key], pairs[names[j]][key]) if pairs else None
 
-def _leads(rows: dict[str, dict[str, float]], pairs: dict[str, dict[str, list[PerPair]]], key: str
-           ) -> tuple[str | None, str | None]:
-    """The best detector if its paired lead over the second excludes zero, and the second likewise."""
-    ranked = sorted((n for n in rows if _value(rows[n], key) is not None), key=lambda n: -_value(rows[n], key))
-    return significant_leads(ranked, lambda a, b: difference(pairs[a][key], pairs[b][key]))
+        columns.append(ranked_column(values, intervals, lead if pairs else None, marks=markdown))
+    body: list[list[Cell | str]] = [[name, *(column[i] for column in columns)] for i, name in enumerate(names)]
+    return Table(["detector", *(name for _, name in TABLE_COLUMNS)], body).markdown()
 
 
 def mean_overall(runs: list[dict[str, float]]) -> dict[str, float]:
@@ -74,14 +53,9 @@ def mean_overall(runs: list[dict[str, float]]) -> dict[str, float]:
 def differences_table(rows: dict[str, dict[str, float]], pairs: dict[str, dict[str, list[PerPair]]]) -> str:
     """The first row's paired difference against every other row, per column: estimate [95% interval]; "tie"
     where the interval holds zero."""
-    names = list(rows)
-    first = names[0]
-    header = ["", *[f"Δ{name}" for _, name in TABLE_COLUMNS]]
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
-    for other in names[1:]:
-        cells = [f"{first} − {other}"]
-        for key, _ in TABLE_COLUMNS:
-            d = difference(pairs[first][key], pairs[other][key])
-            cells.append("–" if d is None else d.as_difference())
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    first, *others = list(rows)
+    body: list[list[Cell | str]] = []
+    for other in others:
+        diffs = [runs_difference(pairs[first][key], pairs[other][key]) for key, _ in TABLE_COLUMNS]
+        body.append([f"{first} − {other}", *("–" if d is None else d.as_difference() for d in diffs)])
+    return Table(["", *(f"Δ{name}" for _, name in TABLE_COLUMNS)], body).markdown()

@@ -1,54 +1,33 @@
 """Intervals for the sweep report: per-pair test values of every replicate of a cell (``test_pairs.csv`` in each
-trial's run folder) resampled over seeds and pairs (``hykey_lit.metrics.intervals``)."""
+trial's run folder, read by ``metrics.pair_files``) resampled over seeds and pairs (``hykey_lit.metrics.intervals``)."""
 
 from __future__ import annotations
 
-import csv
-import functools
 from pathlib import Path
 
 import numpy as np
 from optuna.trial import FrozenTrial
 
-from ..metrics.intervals import Interval, pair_kind, pair_value, runs_difference, runs_interval, stack_shared
-from .spec import ReportMetric, SweepSpecError
-
-PairKey = tuple[str, str, str, str]  # kind, source, scene, frame0
-
-
-@functools.lru_cache(maxsize=256)
-def _read(path: str, mtime_ns: int) -> dict[PairKey, dict[str, str]]:
-    """One file read once per report (keyed on its modification time, so a rewritten file is read again)."""
-    try:
-        with open(path, newline="") as f:
-            return {(r["kind"], r["source"], r["scene"], r["frame0"]): r for r in csv.DictReader(f)}
-    except (KeyError, UnicodeDecodeError, csv.Error) as err:  # a run folder is data like the study naming it
-        raise SweepSpecError(f"{path}: not a per-pair test file of fit ({type(err).__name__}: "
-                             f"{' '.join(str(err).split())[:120]})") from None
+from ..metrics.intervals import Interval, PairValues, pair_kind, runs_difference, runs_interval, stack_shared
+from ..metrics.pair_files import PairTable, pair_values, read_pair_file
+from .spec import ReportMetric
 
 
-def read_pairs(trial: FrozenTrial) -> dict[PairKey, dict[str, str]] | None:
+def read_pairs(trial: FrozenTrial) -> PairTable | None:
     """The trial's per-pair test values, or None when its run kept none."""
     run_dir = trial.user_attrs.get("run_dir")
     path = Path(run_dir) / "test_pairs.csv" if run_dir else None
     if path is None or not path.is_file():
         return None
-    return _read(str(path), path.stat().st_mtime_ns)
+    return read_pair_file(path)
 
 
-def _pair_values(metric: ReportMetric, table: dict[PairKey, dict[str, str]]) -> dict[PairKey, float]:
-    """One run's {pair: value} of the metric, times its scale, on the pairs of the metric's kind."""
-    kind = pair_kind(metric.key)
-    return {k: value * metric.scale for k, row in table.items()
-            if k[0] == kind and (value := pair_value(metric.key, row)) is not None}
-
-
-def _runs(metric: ReportMetric, trials: list[FrozenTrial]) -> list[dict[PairKey, float]] | None:
+def _runs(metric: ReportMetric, trials: list[FrozenTrial]) -> list[PairValues] | None:
     """Every replicate's per-pair values; None when a run kept none or the metric is no mean over pairs."""
     tables = [read_pairs(t) for t in trials]
     if pair_kind(metric.key) is None or not tables or any(t is None for t in tables):
         return None
-    return [_pair_values(metric, t) for t in tables]
+    return [pair_values(t, metric.key, metric.scale) for t in tables]
 
 
 def shared_values(metric: ReportMetric, *cells: list[FrozenTrial]) -> list[np.ndarray] | None:

@@ -17,9 +17,10 @@ import optuna
 from optuna.trial import FrozenTrial, TrialState
 
 from ..losses.terms import PAPER_WEIGHTS
-from ..metrics.intervals import Interval, significant_leads
+from ..metrics.intervals import Interval
+from ..metrics.table import Cell, Table, ranked_column
 from .intervals import cell_interval, difference_interval
-from .spec import SCALES, SweepSpec
+from .spec import SCALES, ReportMetric, SweepSpec
 from .study import ERROR, cell_of, trials_by_state
 from .trial_config import get_dotted, trial_config
 
@@ -151,19 +152,8 @@ def importances_text(spec: SweepSpec, study: optuna.Study) -> str | None:
     return "\n".join(lines)
 
 
-def _ranks(rows: list[Row], label: str) -> tuple[float | None, float | None]:
-    values = sorted({r.metrics[label] for r in rows if r.metrics[label] is not None}, reverse=True)
-    return (values[0] if values else None, values[1] if len(values) > 1 else None)
-
-
-def _significant_leads(rows: list[Row], metric: Any) -> tuple[Row | None, Row | None]:
-    """With intervals: the best row if its paired lead over the second excludes zero, and the second if its lead
-    over the third does; a lead inside the noise is a tie and marks nothing."""
-    ranked = sorted((r for r in rows if r.metrics[metric.label] is not None), key=lambda r: -r.metrics[metric.label])
-    return significant_leads(ranked, lambda a, b: difference_interval(metric, a.trials, b.trials))
-
-
-def _cells(rows: list[Row], spec: SweepSpec, bold: str, underline: str) -> tuple[list[str], list[list[str]]]:
+def _table(rows: list[Row], spec: SweepSpec) -> Table:
+    """The report's rows through the one renderer (``metrics.table``)."""
     # Δ columns only where some pair of cells has per-pair results to difference (not a column of dashes)
     with_diff = spec.compare_to is not None and any(d is not None for r in rows for d in r.differences.values())
     if not spec.is_grid:  # a search whose trials are not tested (selection on validation) has no test columns
@@ -172,38 +162,21 @@ def _cells(rows: list[Row], spec: SweepSpec, bold: str, underline: str) -> tuple
     header = (["", *rows[0].columns] if rows else [""]) + [m.label for m in spec.report_metrics]
     if with_diff:
         header += [f"Δ{m.label} vs {spec.compare_to}" for m in spec.report_metrics]
-    has_intervals = {m.label: any(r.intervals.get(m.label) is not None for r in rows) for m in spec.report_metrics}
-    ranks = {m.label: _ranks(rows, m.label) for m in spec.report_metrics}
-    leads = {m.label: _significant_leads(rows, m) for m in spec.report_metrics if has_intervals[m.label]}
-    body = []
-    for r in rows:
-        line = [r.label, *r.columns.values()]
-        for m in spec.report_metrics:
-            v = r.metrics[m.label]
-            if v is None:
-                line.append("-")
-                continue
-            interval = r.intervals.get(m.label)
-            text = f"{v:.2f}" if interval is None else f"{v:.2f} ± {interval.half_width:.2f}"
-            if has_intervals[m.label]:  # marks only leads whose paired interval excludes zero
-                first, second = leads[m.label]
-                if r is first:
-                    text = bold.format(text)
-                elif r is second:
-                    text = underline.format(text)
-            else:  # single runs without per-pair results: rank as the paper does
-                first_v, second_v = ranks[m.label]
-                if first_v is not None and round(v, 2) == round(first_v, 2):
-                    text = bold.format(text)
-                elif second_v is not None and round(v, 2) == round(second_v, 2):
-                    text = underline.format(text)
-            line.append(text)
+    columns = []
+    for m in spec.report_metrics:
+        def lead(i: int, j: int, m: ReportMetric = m) -> Interval | None:
+            return difference_interval(m, rows[i].trials, rows[j].trials)
+
+        columns.append(ranked_column([r.metrics[m.label] for r in rows], [r.intervals.get(m.label) for r in rows],
+                                     lead, missing="-"))
+    body: list[list[Cell | str]] = []
+    for i, r in enumerate(rows):
+        line: list[Cell | str] = [r.label, *r.columns.values(), *(column[i] for column in columns)]
         if with_diff:
-            for m in spec.report_metrics:
-                d = r.differences.get(m.label)
-                line.append("-" if d is None else d.as_difference())
+            line += ["-" if (d := r.differences.get(m.label)) is None else d.as_difference()
+                     for m in spec.report_metrics]
         body.append(line)
-    return header, body
+    return Table(header, body, labels=1 + (len(rows[0].columns) if rows else 0))
 
 
 def detectable_difference(spec: SweepSpec, rows: list[Row]) -> str | None:
@@ -221,29 +194,12 @@ def detectable_difference(spec: SweepSpec, rows: list[Row]) -> str | None:
 
 
 def markdown_table(spec: SweepSpec, rows: list[Row]) -> str:
-    header, body = _cells(rows, spec, "**{}**", "<u>{}</u>")
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(line) + " |" for line in body]
     note = detectable_difference(spec, rows)
-    return "\n".join(lines + ([] if note is None else ["", note]))
+    return _table(rows, spec).markdown() + ("" if note is None else "\n\n" + note)
 
 
 def latex_table(spec: SweepSpec, rows: list[Row]) -> str:
-    header, body = _cells(rows, spec, r"\textbf{{{}}}", r"\underline{{{}}}")
-
-    def esc(s: str) -> str:
-        return (s.replace("_", r"\_").replace("%", r"\%").replace("&", r"\&").replace("±", r"$\pm$")
-                .replace("Δ", r"$\Delta$"))
-
-    n_desc = 1 + (len(rows[0].columns) if rows else 0)  # the row label and its descriptive columns; then numbers
-    lines = [r"\begin{tabular}{" + "l" + "c" * (n_desc - 1) + "r" * (len(header) - n_desc) + "}", r"\toprule",
-             " & ".join(esc(h) for h in header) + r" \\", r"\midrule"]
-    for line in body:
-        cells = [esc(c) if not c.startswith("\\") else c for c in line]
-        cells = [r"\checkmark" if c == "x" else c for c in cells]
-        lines.append(" & ".join(cells) + r" \\")
-    lines += [r"\bottomrule", r"\end{tabular}"]
-    return "\n".join(lines)
+    return _table(rows, spec).latex()
 
 
 def plot(spec: SweepSpec, study: optuna.Study, rows: list[Row], path: Path) -> Path:

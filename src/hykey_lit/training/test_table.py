@@ -1,8 +1,11 @@
-"""The test table ``fit`` prints and writes (``test_metrics.md``): every metric of the test, one row each."""
+"""The test table ``fit`` prints and writes (``test_metrics.md``): every metric of the test, one row each
+(rendered by ``metrics.table``)."""
 
 from __future__ import annotations
 
 from pathlib import Path
+
+from ..metrics.table import Cell, Table
 
 
 def _table_value(key: str, value: float) -> str:
@@ -16,13 +19,9 @@ def _table_value(key: str, value: float) -> str:
 
 
 def write_test_table(metrics: dict[str, float], path: Path, show: bool = True, caption: str = "") -> None:
-    rows = [(k, _table_value(k, v)) for k, v in sorted(metrics.items())]
-    width = max(len(k) for k, _ in rows) if rows else 10
-    value_width = max([len("value"), *(len(v) for _, v in rows)])
-    lines = [f"| {'metric'.ljust(width)} | {'value'.rjust(value_width)} |",
-             f"|{'-' * (width + 2)}|{'-' * (value_width + 1)}:|"]
-    lines += [f"| {k.ljust(width)} | {v.rjust(value_width)} |" for k, v in rows]
-    table = "\n".join(lines) + (f"\n\n{caption}" if caption else "")
+    body: list[list[Cell | str]] = [[k, _table_value(k, v)] for k, v in sorted(metrics.items())]
+    table = Table(["metric".ljust(10) if not body else "metric", "value"], body).markdown(aligned=True)
+    table += f"\n\n{caption}" if caption else ""
     if show:
         print(table)
     path.write_text(table + "\n")
