@@ -185,15 +185,15 @@ def test_metric_names_are_defined_once() -> None:
     """``evaluate``'s columns, the sweeps' catalogue and the set of logged keys come from ``metrics/names.py``; no
     other module spells a metric's label."""
     from hykey_lit.evaluation.tables import TABLE_COLUMNS
-    from hykey_lit.metrics.names import CATALOGUE, HEADLINE, logged_metrics
+    from hykey_lit.metrics.names import CATALOGUE, COMPARE, HEADLINE, logged_metrics
     from hykey_lit.sweep.spec import METRIC_CATALOGUE, logged_test_metrics
 
-    assert [(m.key, m.label) for m in HEADLINE] == TABLE_COLUMNS
+    assert [(m.key, m.label) for m in COMPARE] == TABLE_COLUMNS and set(HEADLINE) < set(COMPARE)
     assert {k: (v.key, v.scale) for k, v in METRIC_CATALOGUE.items()} == \
         {k: (m.logged("test"), m.scale) for k, m in CATALOGUE.items()}
     assert logged_test_metrics() == logged_metrics("test") >= {m.logged("test") for m in CATALOGUE.values()}
     spelled = [str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py") if p.name != "names.py"
-               and any(f'"{m.label}"' in p.read_text() for m in HEADLINE)]
+               and any(f'"{m.label}"' in p.read_text() for m in COMPARE)]
     assert not spelled, f"metric labels spelled outside metrics/names.py: {spelled}"
 
 

@@ -87,6 +87,12 @@ def test_exact_matches_from_depth_are_correct_for_true_correspondences(tiny_data
                                                                      np.roll(np.arange(len(kp0)), 5)], axis=1))
     assert good["exact_precision"] > 0.95 and good["exact_recall"] > 0.9
     assert shuffled["exact_precision"] < 0.1
+    # the localisation: view-2 points moved by a known (0.6, -0.8) px (1 px) are 1 px from the true projection
+    record["pred"][2] = {"keypoints": proj + np.array([0.6, -0.8])}
+    moved = exact_match_precision_recall(scene, record, identity)
+    assert good["exact_loc"] < 1e-6 and moved["exact_loc"] == pytest.approx(1.0, abs=1e-6)
+    record["pred"][2] = {"keypoints": proj + 5.0}
+    assert np.isnan(exact_match_precision_recall(scene, record, identity)["exact_loc"])  # none correct
 
 
 @pytest.mark.parametrize("cls", [HSAlikeNet, HSSPNNet])
@@ -133,12 +139,15 @@ def test_compare_on_data_without_real_pairs_invents_no_pose_numbers(tiny_data: d
     summary = json.loads((tmp_path / "eval" / "sift" / "summary.json").read_text())
     assert not any(k.startswith("pose/") for k in summary["overall"])
     table, differences = (tmp_path / "eval" / "compare.md").read_text().split("\n\nPaired differences")
-    rows = [line.split("|")[1:-1] for line in table.splitlines()[2:]]
-    assert len(rows) == 2
+    header, _, *lines = table.splitlines()
+    pose = [i for i, c in enumerate(header.split("|")[1:-1]) if c.strip().startswith("mAA@")]
+    rows = [line.split("|")[1:-1] for line in lines]
+    assert len(rows) == 2 and len(pose) == 3 and header.split("|")[-2].strip() == "Loc@3 px"
+    assert "±" in rows[0][-1]  # SIFT's localisation (on the planar pairs) has its interval
     for row in rows:
-        assert [c.strip() for c in row[-3:]] == ["–", "–", "–"]  # mAA@5/10/20: no pairs, no number, no bold
+        assert [row[i].strip() for i in pose] == ["–", "–", "–"]  # mAA@5/10/20: no pairs, no number, no bold
     (difference,) = [line.split("|")[1:-1] for line in differences.splitlines() if line.startswith("| sift − orb")]
-    assert [c.strip() for c in difference[-3:]] == ["–", "–", "–"] and "[" in difference[1]  # planar: an interval
+    assert [difference[i].strip() for i in pose] == ["–", "–", "–"] and "[" in difference[1]  # planar: an interval
 
 
 def test_table_shows_missing_and_nan_as_dashes_and_never_bold() -> None:
@@ -256,9 +265,11 @@ def test_a_group_of_seeds_is_one_row_with_intervals_over_seeds_and_pairs(tiny_da
     out = evaluate_main(["--compare", "pair=sift,orb", "sift", "--data", root, "--step", "3", "--top-k", "128",
                          "--max-frames", "6", "--out", str(out_dir), "--no-figures"])
     assert set(out) == {"pair.seed0", "pair.seed1", "sift"}
-    key = "planar/rep_auc"
-    runs = [per_pair(out_dir / name, key) for name in ("pair.seed0", "pair.seed1")]
-    alone = per_pair(out_dir / "sift", key)
+    from hykey_lit.metrics.names import PLANAR_AUCS
+
+    key = PLANAR_AUCS[0].key  # Rep AUC
+    runs = [per_pair(out_dir / name, PLANAR_AUCS[0]) for name in ("pair.seed0", "pair.seed1")]
+    alone = per_pair(out_dir / "sift", PLANAR_AUCS[0])
     shared = sorted(set(runs[0]) & set(runs[1]) & set(alone))
     expected = np.mean([[r[k] for k in shared] for r in runs]) - np.mean([alone[k] for k in shared])
     table = (out_dir / "compare.md").read_text()

@@ -467,3 +467,54 @@ def test_submitted_planar_pairs_resolved_in_any_order_equal_the_waited_ones() ->
             assert np.array_equal(a[key], b[key]), key
     assert all(w["mha"][-1] > 0 and w["rep"][-1] > 0.5 for w in waited)
     assert len({float(w["mma"][0]) for w in waited}) > 3  # the pairs differ
+
+
+def test_localisation_of_correct_matches_against_a_hand_computation() -> None:
+    """Known offsets of view-1 keypoints from their true projections under a real homography: the metric is the
+    mean, median and mean vector of the offsets of the matches within 3 px (numpy, float64), the far ones left
+    out; the pooled median and 90th percentile of two pairs from the histogram, within its 0.01 px bins."""
+    from hykey_lit.metrics.planar import LOC_PX
+
+    hom = _homography()
+    kp0 = grid_points(10)
+    true1 = warp_points(kp0[None].double(), hom[None].double())[0]
+    rng = np.random.default_rng(4)
+    offsets = rng.uniform(-1.5, 1.5, size=(len(kp0), 2)) + np.array([0.3, -0.2])  # a bias of (0.3, -0.2)
+    offsets[::7] = [8.0, 0.0]  # wrong matches (also at half the offset): not localisation
+    kp1 = (true1 + torch.from_numpy(offsets)).float()
+    inside = ((true1[:, 0] >= 0) & (true1[:, 0] <= SIZE[1] - 1) & (true1[:, 1] >= 0) &
+              (true1[:, 1] <= SIZE[0] - 1)).numpy()
+    desc = F.normalize(torch.randn(len(kp0), 16, generator=torch.Generator().manual_seed(2)), dim=1)
+    keep = torch.from_numpy(inside)
+    matches = torch.stack([torch.arange(len(kp0))[keep], torch.arange(int(keep.sum()))], dim=1)
+    out = planar_pair_metrics(kp0, desc, kp1[keep], desc[keep], hom, SIZE, matches=matches)
+    # the offsets as float32 positions give them, in float64
+    realised = (kp1.double() - true1).numpy()[inside]
+    err = np.linalg.norm(realised, axis=1)
+    correct = err <= LOC_PX
+    assert (~correct).sum() > 0 and correct.sum() > 40
+    assert out["loc"][0] == pytest.approx(err[correct].mean(), abs=1e-5)
+    assert out["loc_median"][0] == pytest.approx(np.median(err[correct]), abs=1e-5)
+    assert [out["loc_dx"][0], out["loc_dy"][0]] == pytest.approx(realised[correct].mean(axis=0), abs=1e-5)
+    assert out["loc_hist"].sum() == correct.sum()
+
+    metrics = PlanarMetrics(THRESHOLDS)
+    metrics.update_pair(out)
+    half = planar_pair_metrics(kp0, desc, (true1 + 0.5 * torch.from_numpy(offsets)).float()[keep], desc[keep],
+                               hom, SIZE, matches=matches)
+    metrics.update_pair(half)
+    values = metrics.compute()
+    realised_half = np.linalg.norm(((true1 + 0.5 * torch.from_numpy(offsets)).float().double() - true1).numpy()
+                                   [inside], axis=1)
+    pooled = np.concatenate([err[correct], realised_half[realised_half <= LOC_PX]])
+    assert float(values["loc@3"]) == pytest.approx(0.5 * (out["loc"][0] + half["loc"][0]))
+    ordered = np.sort(pooled)
+    for key, q in (("loc_median@3", 0.5), ("loc_p90@3", 0.9)):  # between the order statistics around q n, to a bin
+        k = q * len(ordered)
+        low, high = ordered[max(int(np.ceil(k)) - 1, 0)], ordered[min(int(np.ceil(k)), len(ordered) - 1)]
+        assert low - 0.01 <= float(values[key]) <= high + 0.01, key
+    # no correct match: no localisation (NaN), and the pair does not enter the mean
+    far = planar_pair_metrics(kp0, desc, (true1 + 10.0).float()[keep], desc[keep], hom, SIZE, matches=matches)
+    assert np.isnan(far["loc"][0]) and far["loc_hist"].sum() == 0
+    metrics.update_pair(far)
+    assert float(metrics.compute()["loc@3"]) == pytest.approx(float(values["loc@3"]))

@@ -55,9 +55,13 @@ def _outputs(net: HyKeyNet, implementation: str, x: torch.Tensor) -> dict[str, t
     return net(x)
 
 
+VARIANTS = [{}, {"upsample": "pixel-centres"}, {"full_resolution": True}]
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
 @pytest.mark.parametrize("implementation", ["auto", "cpu"])
-def test_every_implementation_equals_plain_in_eval(implementation: str) -> None:
-    net = HyKeyNet().eval()
+def test_every_implementation_equals_plain_in_eval(implementation: str, variant: dict) -> None:
+    net = HyKeyNet(**variant).eval()
     x = torch.rand(1, 16, 100, 130)
     with torch.no_grad():
         plain, other = _outputs(net, "plain", x), _outputs(net, implementation, x)
@@ -65,12 +69,13 @@ def test_every_implementation_equals_plain_in_eval(implementation: str) -> None:
     assert (other["descriptors"] - plain["descriptors"]).abs().max() < 1e-4
 
 
+@pytest.mark.parametrize("variant", VARIANTS)
 @pytest.mark.parametrize("implementation", ["auto", "cpu"])
-def test_every_implementation_equals_plain_in_training_float64(implementation: str) -> None:
+def test_every_implementation_equals_plain_in_training_float64(implementation: str, variant: dict) -> None:
     # Batch statistics amplify float32 rounding at initialisation; in float64 the paths are one function.
     torch.manual_seed(1)
-    net = HyKeyNet(channels=(8, 16, 32), dim=16, implementation=implementation).double().train()
-    plain_net = HyKeyNet(channels=(8, 16, 32), dim=16, implementation="plain").double().train()
+    net = HyKeyNet(channels=(8, 16, 32), dim=16, implementation=implementation, **variant).double().train()
+    plain_net = HyKeyNet(channels=(8, 16, 32), dim=16, implementation="plain", **variant).double().train()
     plain_net.load_state_dict(net.state_dict())
     x = torch.rand(2, 16, 70, 90, dtype=torch.float64)
     out, plain = net(x), plain_net(x)
@@ -171,3 +176,33 @@ def test_detect_interface() -> None:
         assert torch.allclose(item["descriptors"].norm(dim=1), torch.ones(n), atol=1e-5)
         kp = item["keypoints"]
         assert (kp[:, 0] >= 0).all() and (kp[:, 0] <= 95).all() and (kp[:, 1] <= 63).all()
+
+
+@pytest.mark.parametrize("implementation", ["plain", "cpu"])
+def test_pixel_centre_upsampling_shifts_every_map_with_the_input(implementation: str) -> None:
+    """A cube shifted by 8 px (one pixel of the 1/8 map) gives the same scores and descriptors shifted by 8 px,
+    away from the borders, with pixel-centre upsampling; the paper's align-corners maps are stretched against
+    the pixels they pooled, so the shifted cube's maps differ by more than rounding."""
+    torch.manual_seed(3)
+    x = torch.rand(1, 16, 160, 192, dtype=torch.float64) * 0.5 + 0.25
+    shifted = torch.roll(x, shifts=(8, 16), dims=(-2, -1))
+    errors = {}
+    for upsample in ("pixel-centres", "align-corners"):
+        net = HyKeyNet(channels=(4, 8, 8), dim=8, upsample=upsample, implementation=implementation).double().eval()
+        with torch.no_grad():
+            a, b = net(x), net(shifted)
+        # 56 px (more than the receptive field's radius) from any border or seam of the roll
+        inner = (slice(None), slice(None), slice(56, 104), slice(56, 120))
+        moved = (slice(None), slice(None), slice(64, 112), slice(72, 136))
+        errors[upsample] = max((b[k][moved] - a[k][inner]).abs().max().item() for k in ("scores", "descriptors"))
+    assert errors["pixel-centres"] < 1e-9
+    assert errors["align-corners"] > 1e-4
+
+
+def test_the_paper_network_keeps_its_arguments_and_refuses_other_conventions() -> None:
+    assert "upsample" not in HyKeyNet(channels=(4, 8, 8), dim=8).init_args  # the paper's checkpoints as they were
+    assert HyKeyNet(channels=(4, 8, 8), dim=8, upsample="pixel-centres").init_args["upsample"] == "pixel-centres"
+    with pytest.raises(ValueError, match="upsample must be one of"):
+        HyKeyNet(upsample="nearest")
+    full = HyKeyNet(channels=(4, 8, 8), dim=8, full_resolution=True)
+    assert full.init_args["full_resolution"] is True and full.head_conv.in_channels == 4 + 4 + 8 + 8

@@ -170,17 +170,19 @@ def test_spectral_conv_saving_its_input_equals_stack_then_conv(bands: int, chann
     ((4, 8), (32, 64), (30, 61), 8),  # scale 8, an eval crop (its edge is the zero padding)
     ((20, 32), (80, 128), (43, 70), 16),  # a crop that ends inside a block
 ])
+@pytest.mark.parametrize("align_corners", [True, False])
 def test_conv_of_upsampled_equals_conv_of_the_upsampled_map(low: tuple[int, int], full: tuple[int, int],
-                                                             keep: tuple[int, int], block: int) -> None:
+                                                             keep: tuple[int, int], block: int,
+                                                             align_corners: bool) -> None:
     from hykey_lit.cpu_backend.upsampled_conv import conv3x3_of_upsampled
 
     torch.manual_seed(sum(low))
     f = torch.rand(2, 3, *low, dtype=torch.float64, requires_grad=True)
     weight = torch.randn(5, 3, 3, 3, dtype=torch.float64, requires_grad=True)
     rows, cols = min(keep[0], full[0]), min(keep[1], full[1])
-    up = F.interpolate(f, size=full, mode="bilinear", align_corners=True)[..., :rows, :cols]
+    up = F.interpolate(f, size=full, mode="bilinear", align_corners=align_corners)[..., :rows, :cols]
     ref = F.conv2d(up, weight, padding=1)
-    ours = conv3x3_of_upsampled(f, weight, full, (rows, cols), block=block)
+    ours = conv3x3_of_upsampled(f, weight, full, (rows, cols), block=block, align_corners=align_corners)
     assert ours.shape == ref.shape
     assert torch.allclose(ours, ref, atol=1e-12)
     g = torch.randn_like(ref)

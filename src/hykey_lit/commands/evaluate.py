@@ -29,7 +29,8 @@ from ..evaluation import EvalConfig, evaluate, make_detector
 from ..evaluation.compare import per_pair
 from ..evaluation.detectors import LearnedDetector, add_detector_options, detector_option
 from ..evaluation.protocols import PROTOCOLS, resolve_protocol
-from ..evaluation.tables import TABLE_COLUMNS, differences_table, format_table, mean_overall
+from ..evaluation.tables import differences_table, format_table, mean_overall
+from ..metrics.names import COMPARE
 from ..models.dkd import SUBPIXEL
 
 
@@ -131,7 +132,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     seeds = any(len(f) > 1 for f in folders.values())
     print(f"\noverall (± half-width of the 95% interval over the test pairs{' and seeds' if seeds else ''}; "
           "bold/underline: paired lead excludes 0)")
-    pairs = {row: {key: [per_pair(Path(args.out) / f, key) for f in runs] for key, _ in TABLE_COLUMNS}
+    pairs = {row: {m.key: [per_pair(Path(args.out) / f, m) for f in runs] for m in COMPARE}
              for row, runs in folders.items()}
     text = format_table(table, pairs=pairs)
     if seeds:

@@ -29,13 +29,16 @@ if TYPE_CHECKING:  # the network imports this module, not the other way round
     from ..models.hykey_net import EncoderStage, HyKeyNet
 
 
-def encode_band_major(stages: list[EncoderStage], padded: Tensor) -> list[Tensor]:
-    """The three spectrally averaged encoder maps (B, c_i, H / 2^i, W / 2^i), channels-last."""
+def encode_band_major(stages: list[EncoderStage], padded: Tensor, full_resolution: bool = False) -> list[Tensor]:
+    """The three spectrally averaged encoder maps (B, c_i, H / 2^i, W / 2^i), channels-last; with
+    ``full_resolution`` first the first stage's map before its pool (B, c_1, H, W)."""
     features = []
     h = padded.contiguous().unsqueeze(-1)  # band-major channels-last (B, D, H, W, 1)
-    for stage in stages:
+    for i, stage in enumerate(stages):
         for unit in stage.units:
             h = spectral_conv_bn_relu(h, unit.conv, unit.bn)
+        if i == 0 and full_resolution:
+            features.append(as_nchw(h.mean(dim=1)))
         b = h.shape[0]
         pooled = as_nhwc(F.max_pool2d(as_nchw(h.flatten(0, 1)), kernel_size=2, stride=2))
         h = pooled.view(b, -1, *pooled.shape[1:])
@@ -55,13 +58,21 @@ def head_map(net: HyKeyNet, features: list[Tensor], size: tuple[int, int], h: in
     if folded:
         weight, bias = fold_batch_norm(weight, bias, net.head_bn)
     # the 1/2-resolution map is upsampled and convolved; the coarser two are convolved before upsampling
-    # (``upsampled_conv``: exact, ~10x fewer operations, but not for the 1/2-resolution map)
-    fine, *coarse = features
-    weight_fine, *weight_coarse = weight.split([f.shape[1] for f in features], dim=1)
-    up = F.interpolate(fine, size=size, mode="bilinear", align_corners=True)[..., :rows, :cols]
+    # (``upsampled_conv``: exact, ~10x fewer operations, but not for the 1/2-resolution map); a full-resolution
+    # map (``full_resolution``) is convolved as it is
+    weights = weight.split([f.shape[1] for f in features], dim=1)
+    full = features[:-3]
+    fine, *coarse = features[-3:]
+    *weight_full, weight_fine, w2, w3 = weights
+    weight_coarse = [w2, w3]
+    corners = net.upsample == "align-corners"
+    up = F.interpolate(fine, size=size, mode="bilinear", align_corners=corners)[..., :rows, :cols]
     pre = conv3x3(up, weight_fine.contiguous(memory_format=torch.channels_last), bias)
+    for f, weight_f in zip(full, weight_full):
+        pre = pre + conv3x3(f[..., :rows, :cols].contiguous(memory_format=torch.channels_last),
+                            weight_f.contiguous(memory_format=torch.channels_last), None)
     for f, weight_f in zip(coarse, weight_coarse):
-        pre = pre + conv3x3_of_upsampled(f, weight_f, size, (rows, cols))
+        pre = pre + conv3x3_of_upsampled(f, weight_f, size, (rows, cols), align_corners=corners)
     return F.relu(pre if folded else net.head_bn(pre), inplace=True)
 
 
@@ -71,7 +82,7 @@ def hykey_forward(net: HyKeyNet, padded: Tensor, valid: Tensor, sparse_descripto
     (B, 1, H, W) validity mask of the unpadded one -> the network's outputs (see ``HyKeyNet.forward``)."""
     h, w = valid.shape[-2:]
     size = (padded.shape[-2], padded.shape[-1])
-    head = head_map(net, encode_band_major(net.stages, padded), size, h, w)
+    head = head_map(net, encode_band_major(net.stages, padded, net.full_resolution), size, h, w)
     if sparse_descriptors:
         weight, bias = net.out_conv.weight, net.out_conv.bias
         # the whole map, not its crop + 1: the gradient of a slice is a zero-filled contiguous tensor, and adding

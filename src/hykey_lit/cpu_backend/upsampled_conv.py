@@ -31,16 +31,18 @@ _BLOCK = 32  # output rows (columns) per block: windows of 32 / scale + 3 input 
 
 
 @functools.lru_cache(maxsize=64)
-def _banded_taps(n_in: int, n_full: int, n_keep: int, block: int) -> tuple[tuple[int, ...], Tensor]:
+def _banded_taps(n_in: int, n_full: int, n_keep: int, block: int, align_corners: bool = True
+                 ) -> tuple[tuple[int, ...], Tensor]:
     """Block form of the three shifted interpolation matrices (float64, CPU).
 
-    Row r of tap k (k = 0, 1, 2) is row r + k - 1 of the (n_full, n_in) align_corners interpolation matrix,
+    Row r of tap k (k = 0, 1, 2) is row r + k - 1 of the (n_full, n_in) interpolation matrix (``align_corners``
+    as ``F.interpolate``'s),
     zero outside [0, n_keep). Returns the first input row that each block of ``block`` output rows reads
     (``starts``) and ``coef`` (blocks, block, window * 3): coef[q, r, 3 * l + k] multiplies input row
     starts[q] + l in tap k for output row q * block + r (rows past n_keep are zero).
     """
     eye = torch.eye(n_in, dtype=torch.float64).unsqueeze(1)
-    m = F.interpolate(eye, size=n_full, mode="linear", align_corners=True)[:, 0].T[:n_keep]  # (n_keep, n_in)
+    m = F.interpolate(eye, size=n_full, mode="linear", align_corners=align_corners)[:, 0].T[:n_keep]  # (keep, in)
     zero = m.new_zeros(1, n_in)
     taps = torch.stack([torch.cat([zero, m[:-1]]), m, torch.cat([m[1:], zero])], dim=1)  # (n_keep, 3, n_in)
     blocks = -(-n_keep // block)
@@ -60,8 +62,9 @@ class _Banded:
     """The block structure of one axis: output block q (rows q * block ... + sizes[q]) reads the window of
     input rows starts[q] ... + window with the (sizes[q], 3 * window) matrix coef[q] (columns (row, tap))."""
 
-    def __init__(self, n_in: int, n_full: int, n_keep: int, block: int, like: Tensor) -> None:
-        starts, coef = _banded_taps(n_in, n_full, n_keep, block)
+    def __init__(self, n_in: int, n_full: int, n_keep: int, block: int, like: Tensor,
+                 align_corners: bool = True) -> None:
+        starts, coef = _banded_taps(n_in, n_full, n_keep, block, align_corners)
         self.starts, self.block, self.window = starts, block, coef.shape[-1] // 3
         self.sizes = [min(block, n_keep - q * block) for q in range(len(starts))]
         self.coef = coef.to(like)  # (blocks, block, 3 * window), zero rows past n_keep
@@ -142,7 +145,7 @@ class _ConvOfUpsampled(torch.autograd.Function):
 
 
 def conv3x3_of_upsampled(features: Tensor, weight: Tensor, full_size: tuple[int, int],
-                         keep: tuple[int, int], block: int = _BLOCK) -> Tensor:
+                         keep: tuple[int, int], block: int = _BLOCK, align_corners: bool = True) -> Tensor:
     """``conv2d(interpolate(features, full_size, bilinear, align_corners)[..., :rows, :cols], weight, pad=1)``.
 
     Args:
@@ -151,12 +154,13 @@ def conv3x3_of_upsampled(features: Tensor, weight: Tensor, full_size: tuple[int,
         full_size: (H, W) size the map is upsampled to.
         keep: (rows, cols) <= (H, W): the top-left crop that is convolved (its edge is zero-padded).
         block: output rows (columns) per block.
+        align_corners: the upsampling's convention (``F.interpolate``'s).
 
     Returns:
         (B, O, rows, cols), channels-last.
     """
     h, w = features.shape[-2:]
     weight = weight.to(features.dtype)
-    cols_axis = _Banded(w, full_size[1], keep[1], block, features)
-    rows_axis = _Banded(h, full_size[0], keep[0], block, features)
+    cols_axis = _Banded(w, full_size[1], keep[1], block, features, align_corners)
+    rows_axis = _Banded(h, full_size[0], keep[0], block, features, align_corners)
     return _ConvOfUpsampled.apply(features, weight, cols_axis, rows_axis).permute(0, 3, 1, 2)

@@ -9,15 +9,16 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..metrics.intervals import PairValues, pair_kind
+from ..metrics.names import MetricName
 from ..metrics.pair_files import pair_values, read_pair_file
 
 PerPair = PairValues
 
 
-def per_pair(out_dir: Path, key: str) -> PerPair:
-    """{pair id: value} of one table column in percent, as the table shows it (``planar/<m>_auc`` 0-100,
-    ``pose/maa@t`` 0 or 100)."""
-    kind = pair_kind(key)
+def per_pair(out_dir: Path, metric: MetricName) -> PerPair:
+    """{pair id: value} of one table column in the table's unit (``planar/<m>_auc`` 0-100, ``pose/maa@t`` 0 or
+    100, ``planar/loc@3`` px)."""
+    kind = pair_kind(metric.key)
     if kind is None:
         return {}
-    return pair_values(read_pair_file(out_dir / f"{kind}.csv"), key)
+    return pair_values(read_pair_file(out_dir / f"{kind}.csv"), metric.key, metric.scale)

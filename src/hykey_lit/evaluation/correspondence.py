@@ -25,7 +25,8 @@ def exact_match_precision_recall(scene: Scene, record: dict[str, Any], matches: 
                                  threshold: float = 3.0) -> dict[str, float]:
     """Precision: matches whose view-2 point lies within ``threshold`` px of the true projection, among
     matches with known geometry. Recall: those correct matches over the view-0 keypoints that have a view-2
-    keypoint within ``threshold`` px of their true, visible projection."""
+    keypoint within ``threshold`` px of their true, visible projection. Localisation: the mean distance (px) of
+    the correct matches' view-2 points from the true projections (NaN without a correct match)."""
     depth0 = scene.depth(scene.frame_ids.index(record["frame0"]))
     depth2 = scene.depth(scene.frame_ids.index(record["frame2"]))
     kp0, kp2 = record["pred"][0]["keypoints"], record["pred"][2]["keypoints"]
@@ -43,6 +44,9 @@ def exact_match_precision_recall(scene: Scene, record: dict[str, Any], matches: 
         correct = judged & (err <= threshold)
         precision = float(correct.sum() / max(judged.sum(), 1))
         recall = float(correct.sum() / max(possible.sum(), 1))
+        loc = float(err[correct].mean()) if correct.any() else float("nan")
     else:
         precision = recall = 0.0
-    return {"exact_precision": precision, "exact_recall": recall, "exact_possible": int(possible.sum())}
+        loc = float("nan")
+    return {"exact_precision": precision, "exact_recall": recall, "exact_possible": int(possible.sum()),
+            "exact_loc": loc}

@@ -6,19 +6,21 @@ from __future__ import annotations
 import math
 
 from ..metrics.intervals import Interval, runs_difference, runs_interval
-from ..metrics.names import HEADLINE
+from ..metrics.names import COMPARE, MetricName
 from ..metrics.table import Cell, Table, ranked_column
 from .compare import PerPair
 
-TABLE_COLUMNS = [(m.key, m.label) for m in HEADLINE]  # the paper's Tables 2 and 3 (metrics/names.py)
+# the paper's Tables 2 and 3 and the localisation (metrics/names.py)
+TABLE_COLUMNS = [(m.key, m.label) for m in COMPARE]
 
 
-def _value(metrics: dict[str, float], key: str) -> float | None:
-    """The table's number in %, or None where the metric has no pairs (shown as "–", never ranked)."""
-    value = metrics.get(key)
+def _value(metrics: dict[str, float], metric: MetricName) -> float | None:
+    """The table's number (a rate in %, an error in px), or None where the metric has no pairs (shown as "–",
+    never ranked)."""
+    value = metrics.get(metric.key)
     if value is None or not math.isfinite(value):
         return None
-    return 100 * value  # every column is a rate: a fraction in the files, percent in the table
+    return metric.scale * value
 
 
 def format_table(rows: dict[str, dict[str, float]], markdown: bool = True,
@@ -31,16 +33,18 @@ def format_table(rows: dict[str, dict[str, float]], markdown: bool = True,
     """
     names = list(rows)
     columns = []
-    for key, _ in TABLE_COLUMNS:
-        values = [_value(rows[n], key) for n in names]
-        intervals = [runs_interval(pairs[n][key]) if pairs and pairs.get(n, {}).get(key) else None for n in names]
+    for m in COMPARE:
+        values = [_value(rows[n], m) for n in names]
+        intervals = [runs_interval(pairs[n][m.key]) if pairs and pairs.get(n, {}).get(m.key) else None
+                     for n in names]
 
-        def lead(i: int, j: int, key: str = key) -> Interval | None:
+        def lead(i: int, j: int, key: str = m.key) -> Interval | None:
             return runs_difference(pairs[names[i]][key], pairs[names[j]][key]) if pairs else None
 
-        columns.append(ranked_column(values, intervals, lead if pairs else None, marks=markdown))
+        columns.append(ranked_column(values, intervals, lead if pairs else None, marks=markdown,
+                                     higher_is_better=m.higher_is_better))
     body: list[list[Cell | str]] = [[name, *(column[i] for column in columns)] for i, name in enumerate(names)]
-    return Table(["detector", *(name for _, name in TABLE_COLUMNS)], body).markdown()
+    return Table(["detector", *(m.label for m in COMPARE)], body).markdown()
 
 
 def mean_overall(runs: list[dict[str, float]]) -> dict[str, float]:
@@ -56,6 +60,6 @@ def differences_table(rows: dict[str, dict[str, float]], pairs: dict[str, dict[s
     first, *others = list(rows)
     body: list[list[Cell | str]] = []
     for other in others:
-        diffs = [runs_difference(pairs[first][key], pairs[other][key]) for key, _ in TABLE_COLUMNS]
+        diffs = [runs_difference(pairs[first][m.key], pairs[other][m.key]) for m in COMPARE]
         body.append([f"{first} − {other}", *("–" if d is None else d.as_difference() for d in diffs)])
-    return Table(["", *(f"Δ{name}" for _, name in TABLE_COLUMNS)], body).markdown()
+    return Table(["", *(f"Δ{m.label}" for m in COMPARE)], body).markdown()

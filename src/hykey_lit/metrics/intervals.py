@@ -18,6 +18,7 @@ replicates are the remedy.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -103,7 +104,8 @@ def paired_difference(a: np.ndarray, b: np.ndarray, statistic: Statistic = _mean
 def pair_value(key: str, row: dict[str, str]) -> float | None:
     """One pair's value of a metric whose mean over pairs is the metric, from a per-pair row (``test_pairs.csv``
     of fit, ``planar.csv`` / ``pose.csv`` of evaluate): ``planar/<m>@<t>`` and ``planar/<m>_auc`` as fractions
-    (the trapezoid is linear: the mean of per-pair AUCs is the AUC of the means), ``pose/maa@<t>`` as 0 / 1.
+    (the trapezoid is linear: the mean of per-pair AUCs is the AUC of the means), ``pose/maa@<t>`` as 0 / 1,
+    ``planar/loc@<t>`` in px (None for a pair without correct matches).
     None for a metric that is no mean over pairs (the literature pose AUC, the corner-error AUC)."""
     key = key.removeprefix("test/")
     if m := re.fullmatch(r"planar/(rep|ms|mma|mha)@([\d.]+)", key):
@@ -112,6 +114,9 @@ def pair_value(key: str, row: dict[str, str]) -> float | None:
         return threshold_auc([float(row[f"{m[1]}@{t:g}"]) for t in THRESHOLDS], THRESHOLDS)
     if m := re.fullmatch(r"pose/maa@([\d.]+)", key):
         return float(float(row["error_deg"]) <= float(m[1]))
+    if re.fullmatch(r"planar/loc(_median|_dx|_dy)?@[\d.]+", key):  # px; a pair without correct matches has none
+        value = float(row[key.removeprefix("planar/")])
+        return value if math.isfinite(value) else None
     return None
 
 

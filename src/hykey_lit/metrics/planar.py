@@ -1,7 +1,7 @@
 """Planar (synthetic homography) metrics: repeatability, matching score, MMA and MHA per threshold, their AUC
 (docs/protocol.md, Metrics; docs/decisions.md: no diagonal hack in repeatability, AUC as trapezoid / threshold
-span), and the
-AUC of the mean corner error that HPatches evaluations report.
+span), the AUC of the mean corner error that HPatches evaluations report, and the localisation of the correct
+matches (their reprojection error through the true homography, docs/metrics.md).
 
 Everything up to the matched keypoints runs on the keypoints' device in float32; only the matches go to the
 CPU, for OpenCV's RANSAC."""
@@ -35,6 +35,38 @@ PLANAR_KEYS = ("rep", "ms", "mma", "mha")
 # the AUC of the mean corner error of one RANSAC homography (3 px), at 1 / 3 / 5 px as in HPatches evaluations
 CORNER_THRESHOLDS = (1.0, 3.0, 5.0)
 CORNER_RANSAC_PX = 3
+# localisation: the reprojection error of the correct matches (within LOC_PX of the true projection), per pair
+# and pooled over pairs in a histogram of LOC_BIN_PX bins (its median and 90th percentile, exact to the bin)
+LOC_PX = 3.0
+LOC_BIN_PX = 0.01
+LOC_BINS = round(LOC_PX / LOC_BIN_PX)
+
+
+def localisation(offsets: Tensor) -> dict[str, np.ndarray]:
+    """Localisation of one pair from the (M, 2) offsets detected minus true position (px) of its matches: over
+    the correct ones (|offset| <= LOC_PX), the mean and median error, the mean offset (a bias of the detector's
+    coordinates shows there, not in the spread) and the errors' histogram; NaN where no match is correct."""
+    err = offsets.double().norm(dim=1).cpu().numpy()
+    correct = err <= LOC_PX
+    hist = np.histogram(err[correct], bins=LOC_BINS, range=(0.0, LOC_PX))[0].astype(np.float64)
+    if not correct.any():
+        nan = np.array([np.nan])
+        return {"loc": nan, "loc_median": nan, "loc_dx": nan, "loc_dy": nan, "loc_hist": hist}
+    bias = offsets.double().cpu().numpy()[correct].mean(axis=0)
+    return {"loc": np.array([err[correct].mean()]), "loc_median": np.array([np.median(err[correct])]),
+            "loc_dx": bias[:1], "loc_dy": bias[1:], "loc_hist": hist}
+
+
+def histogram_quantile(hist: np.ndarray, q: float, bin_width: float = LOC_BIN_PX) -> float:
+    """The q-quantile of values counted in ``hist`` (bins of ``bin_width`` from 0), linear within its bin; NaN
+    for an empty histogram."""
+    total = hist.sum()
+    if total <= 0:
+        return float("nan")
+    cumulative = np.cumsum(hist)
+    k = int(np.searchsorted(cumulative, q * total))
+    before = cumulative[k - 1] if k else 0.0
+    return float(bin_width * (k + (q * total - before) / hist[k]))
 
 
 def _pixel_distance(a: Tensor, b: Tensor) -> Tensor:
@@ -91,7 +123,9 @@ def planar_pair_metrics(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, 
 
     Returns:
         ``rep``, ``ms``, ``mma``, ``mha``: arrays over ``thresholds``; ``matches``: the number of MNN matches;
-        ``corner_error``: the mean corner error (px) of the homography estimated at 3 px, inf on failure.
+        ``corner_error``: the mean corner error (px) of the homography estimated at 3 px, inf on failure;
+        ``loc``, ``loc_median``, ``loc_dx``, ``loc_dy``, ``loc_hist``: the localisation of the correct matches
+        (``localisation``).
     """
     return submit_planar_pair(kp0, desc0, kp1, desc1, h01, size, thresholds, matches).result()
 
@@ -139,6 +173,7 @@ def submit_planar_pair(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, h
     n_t = len(thresholds)
     out = {k: np.zeros(n_t) for k in PLANAR_KEYS}
     out["corner_error"] = np.array([np.inf])
+    out.update(localisation(kp0.new_zeros(0, 2)))
     device = kp0.device
     kp0, kp1 = kp0.float(), kp1.float().to(device)
     h01 = h01.to(device, torch.float64)
@@ -163,6 +198,7 @@ def submit_planar_pair(kp0: Tensor, desc0: Tensor, kp1: Tensor, desc1: Tensor, h
         proj = w01[matches[:, 0]]
         inb = in_image(proj, h, w)
         err = (proj - m1).norm(dim=1)[inb]
+        out.update(localisation((m1 - proj)[inb]))
         inliers = (err[:, None] <= taus).sum(0).cpu().double().numpy()
         out["ms"] = inliers / max(n_cov, 1)
         out["mma"] = inliers / len(matches)
@@ -200,6 +236,11 @@ class PlanarMetrics(Metric):
         self.add_state("pairs", default=torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
         self.add_state("matches", default=torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
         self.add_state("corner_errors", default=[], dist_reduce_fx="cat")
+        # localisation: the sum of the per-pair mean errors and offsets over the pairs with correct matches,
+        # and the pooled histogram of the correct matches' errors
+        self.add_state("loc_sums", default=torch.zeros(3, dtype=torch.float64), dist_reduce_fx="sum")
+        self.add_state("loc_pairs", default=torch.zeros((), dtype=torch.float64), dist_reduce_fx="sum")
+        self.add_state("loc_hist", default=torch.zeros(LOC_BINS, dtype=torch.float64), dist_reduce_fx="sum")
 
     def update_pair(self, result: dict[str, np.ndarray]) -> None:
         """Add one pair's ``planar_pair_metrics`` result (through ``update``, so that ``compute`` recomputes)."""
@@ -221,6 +262,12 @@ class PlanarMetrics(Metric):
         self.matches += float(result["matches"][0])
         corner = result.get("corner_error", np.array([np.inf]))
         self.corner_errors.append(torch.as_tensor(corner, dtype=torch.float64, device=self.pairs.device).reshape(-1))
+        if "loc_hist" in result:
+            self.loc_hist += torch.as_tensor(result["loc_hist"], dtype=torch.float64, device=self.pairs.device)
+            if np.isfinite(result["loc"][0]):
+                self.loc_sums += torch.tensor([result[k][0] for k in ("loc", "loc_dx", "loc_dy")],
+                                              dtype=torch.float64, device=self.pairs.device)
+                self.loc_pairs += 1
 
     def compute(self) -> dict[str, Tensor]:
         n = self.pairs.clamp_min(1)
@@ -233,6 +280,13 @@ class PlanarMetrics(Metric):
         corner = concatenated(self.corner_errors).cpu().numpy()
         for t in CORNER_THRESHOLDS:
             out[f"h_auc@{t:g}"] = torch.tensor(error_auc(corner, t), dtype=torch.float64)
+        loc = self.loc_sums / self.loc_pairs if self.loc_pairs > 0 else torch.full((3,), float("nan"))
+        t = f"{LOC_PX:g}"
+        for k, v in zip(("loc", "loc_dx", "loc_dy"), loc):
+            out[f"{k}@{t}"] = v.to(torch.float64)
+        hist = self.loc_hist.cpu().numpy()
+        for name, q in (("loc_median", 0.5), ("loc_p90", 0.9)):
+            out[f"{name}@{t}"] = torch.tensor(histogram_quantile(hist, q), dtype=torch.float64)
         out["pairs"] = self.pairs
         out["matches_per_pair"] = self.matches / n
         return out

@@ -3,7 +3,8 @@
 A pair is submitted as it comes (MHA's RANSAC homographies, the repeatability on a CPU, and the pose pair's
 USAC-MAGSAC run on the CPU thread pool meanwhile), and ``resolve`` waits for all of them in submission order,
 updates the metric states each pair belongs to, and returns one row per pair: the caller's identity columns,
-then ``matches``, then the metrics (``rep@1`` ... ``mha@20``; ``error_deg`` for a pose pair).
+then ``matches``, then the metrics (``rep@1`` ... ``mha@20``, the localisation ``loc@3`` ... ``loc_dy@3`` in px;
+``error_deg`` for a pose pair).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import torch
 from torch import Tensor
 
 from ..estimators import RelativePoseEstimator, pose_estimator
-from .planar import PLANAR_KEYS, THRESHOLDS, PendingPlanarPair, PlanarMetrics, submit_planar_pair
+from .planar import LOC_PX, PLANAR_KEYS, THRESHOLDS, PendingPlanarPair, PlanarMetrics, submit_planar_pair
 from .pose import PoseMetrics, pair_pose_error
 from .threads import cpu_pool
 
@@ -59,7 +60,9 @@ class PairScores:
             extra = {"corner_error": float(result["corner_error"][0])} if self.corner_error else {}
             planar_rows.append({**row, "matches": int(result["matches"][0]), **extra,
                                 **{f"{k}@{t:g}": float(v) for k in PLANAR_KEYS
-                                   for t, v in zip(self.thresholds, result[k])}})
+                                   for t, v in zip(self.thresholds, result[k])},
+                                **{f"{k}@{LOC_PX:g}": float(result[k][0])
+                                   for k in ("loc", "loc_median", "loc_dx", "loc_dy")}})
         pose_rows = []
         for future, states, row in self._pose:
             error = future.result()

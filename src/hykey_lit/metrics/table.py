@@ -25,17 +25,24 @@ class Cell:
 
 def ranked_column(values: Sequence[float | None], intervals: Sequence[Interval | None] | None = None,
                   lead: Callable[[int, int], Interval | None] | None = None, missing: str = "–",
-                  marks: bool = True) -> list[Cell]:
+                  marks: bool = True, higher_is_better: bool = True) -> list[Cell]:
     """One metric column, a cell per row: ``values`` in the table's unit, ``intervals`` per row (or None), and
-    ``lead(i, j)`` the paired interval of row i minus row j (used where some row has an interval)."""
+    ``lead(i, j)`` the paired interval of row i minus row j (used where some row has an interval). An error
+    (``higher_is_better=False``) ranks its lowest value first."""
     intervals = list(intervals) if intervals is not None else [None] * len(values)
     present = [i for i, v in enumerate(values) if v is not None]
+    sign = 1.0 if higher_is_better else -1.0
     first: int | None = None
     second: int | None = None
     if marks and lead is not None and any(w is not None for w in intervals):
-        ranked = sorted(present, key=lambda i: -values[i])  # type: ignore[operator]
-        first, second = significant_leads(ranked, lead)
-    shown = sorted({round(values[i], 2) for i in present}, reverse=True)  # type: ignore[arg-type]
+        ranked = sorted(present, key=lambda i: -sign * values[i])  # type: ignore[operator]
+
+        def better(i: int, j: int) -> Interval | None:
+            d = lead(i, j)
+            return d if d is None or higher_is_better else Interval(-d.estimate, -d.high, -d.low)
+
+        first, second = significant_leads(ranked, better)
+    shown = sorted({round(values[i], 2) for i in present}, reverse=higher_is_better)  # type: ignore[arg-type]
     by_value = marks and first is None and not any(w is not None for w in intervals)
     cells = []
     for i, v in enumerate(values):

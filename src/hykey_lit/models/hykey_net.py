@@ -16,6 +16,8 @@ from .registry import register_network
 
 Implementation = Literal["auto", "plain", "cpu"]
 IMPLEMENTATIONS = ("auto", "plain", "cpu")
+Upsample = Literal["align-corners", "pixel-centres"]
+UPSAMPLE = ("align-corners", "pixel-centres")
 
 
 class ConvUnit3d(nn.Module):
@@ -39,10 +41,14 @@ class EncoderStage(nn.Module):
             ConvUnit3d(in_channels if i == 0 else out_channels, out_channels) for i in range(units)
         )
 
-    def forward(self, x: Tensor) -> Tensor:
+    def convolve(self, x: Tensor) -> Tensor:
+        """The units, before the pool (full resolution in the first stage)."""
         for unit in self.units:
             x = unit(x)
-        return F.max_pool3d(x, kernel_size=(1, 2, 2), stride=(1, 2, 2))
+        return x
+
+    def forward(self, x: Tensor) -> Tensor:
+        return F.max_pool3d(self.convolve(x), kernel_size=(1, 2, 2), stride=(1, 2, 2))
 
 
 @register_network("hykey", "hykey_lit.HyKeyNet", "hykey_lit.models.HyKeyNet")
@@ -59,6 +65,14 @@ class HyKeyNet(DenseKeypointNet):
         top_k: default keypoints per image for ``detect``.
         mask_min, mask_max: bounds of the intensity validity mask (docs/protocol.md, Normalisation and the validity
         mask).
+        upsample: how the encoder's 1/2, 1/4 and 1/8 maps are brought to full resolution: ``"align-corners"``
+            (the paper's, ``align_corners=True``: corner pixels on corner pixels, which stretches a map of stride
+            s by (s - 1) / 2 px at its edges against the pixels it pooled) or ``"pixel-centres"``
+            (``align_corners=False``: every coarse pixel on the centre of the pixels it pooled, so that a shift of
+            the input by a multiple of 8 px shifts every map alike; docs/decisions.md, "Pixel-centre upsampling").
+        full_resolution: also give the head the first stage's map before its max-pool (c1 channels at full
+            resolution, spectrally averaged): the paper's head sees the image at half resolution at best, which
+            bounds where its score peaks can sit (docs/decisions.md, "A full-resolution path in the head").
         implementation: ``"auto"`` (default): the hand-written CPU kernels (``hykey_lit.cpu_backend``) for CPU
             tensors, these layers as written (cuDNN, ``torch.compile``) on any other device; ``"plain"``: always
             these layers; ``"cpu"``: always the CPU kernels. Same parameters and outputs (to float rounding), so a
@@ -79,23 +93,33 @@ class HyKeyNet(DenseKeypointNet):
         mask_min: float = MASK_MIN_MEAN,
         mask_max: float = MASK_MAX_MEAN,
         implementation: Implementation = "auto",
+        upsample: Upsample = "align-corners",
+        full_resolution: bool = False,
     ) -> None:
         super().__init__()
         if bands < 1:
             raise ValueError(f"bands must be >= 1, got {bands}")
         if len(channels) != 3 or min(channels) < 1:
             raise ValueError(f"channels must be three positive widths, got {channels}")
+        if upsample not in UPSAMPLE:
+            raise ValueError(f"upsample must be one of {UPSAMPLE}, got {upsample!r}")
         # the constructor arguments, so that a checkpoint can rebuild the network (``hykey_lit.training``)
         self.init_args = {"bands": bands, "channels": list(channels), "dim": dim, "units_per_stage": units_per_stage,
                           "radius": radius, "temperature": temperature, "top_k": top_k, "mask_min": mask_min,
                           "mask_max": mask_max}
+        if upsample != "align-corners":  # the paper's network keeps the paper's arguments (and checkpoints)
+            self.init_args["upsample"] = upsample
+        if full_resolution:
+            self.init_args["full_resolution"] = True
+        self.upsample, self.full_resolution = upsample, bool(full_resolution)
         self.bands, self.dim = bands, dim
         self.radius, self.temperature, self.top_k = radius, temperature, top_k
         self.mask_min, self.mask_max = mask_min, mask_max
         self.implementation = implementation
         widths = (1, *channels)
         self.stages = nn.ModuleList(EncoderStage(widths[i], widths[i + 1], units_per_stage) for i in range(3))
-        self.head_conv = nn.Conv2d(sum(channels), dim, kernel_size=3, padding=1)
+        head_in = sum(channels) + (channels[0] if full_resolution else 0)
+        self.head_conv = nn.Conv2d(head_in, dim, kernel_size=3, padding=1)
         self.head_bn = nn.BatchNorm2d(dim)
         self.out_conv = nn.Conv2d(dim, dim + 1, kernel_size=3, padding=1)
         self.reset_parameters()
@@ -129,11 +153,18 @@ class HyKeyNet(DenseKeypointNet):
         """The paper's layers on a padded (B, bands, H', W') cube: score logits and raw descriptors."""
         h = padded.unsqueeze(1)  # (B, 1, D, H, W): the bands are the 3D convolutions' depth
         maps = []
-        for stage in self.stages:
-            h = stage(h)
+        full = []
+        for i, stage in enumerate(self.stages):
+            if i == 0 and self.full_resolution:
+                h = stage.convolve(h)
+                full.append(h.mean(dim=2))
+                h = F.max_pool3d(h, kernel_size=(1, 2, 2), stride=(1, 2, 2))
+            else:
+                h = stage(h)
             maps.append(h.mean(dim=2))  # AdaptiveAvgPool3d to depth 1
         size = (padded.shape[-2], padded.shape[-1])
-        up = [F.interpolate(m, size=size, mode="bilinear", align_corners=True) for m in maps]
+        corners = self.upsample == "align-corners"
+        up = full + [F.interpolate(m, size=size, mode="bilinear", align_corners=corners) for m in maps]
         out = self.out_conv(F.relu(self.head_bn(self.head_conv(torch.cat(up, dim=1)))))
         return out[:, -1:], out[:, :-1]
 

@@ -168,7 +168,7 @@ def _table(rows: list[Row], spec: SweepSpec) -> Table:
             return difference_interval(m, rows[i].trials, rows[j].trials)
 
         columns.append(ranked_column([r.metrics[m.label] for r in rows], [r.intervals.get(m.label) for r in rows],
-                                     lead, missing="-"))
+                                     lead, missing="-", higher_is_better=m.higher_is_better))
     body: list[list[Cell | str]] = []
     for i, r in enumerate(rows):
         line: list[Cell | str] = [r.label, *r.columns.values(), *(column[i] for column in columns)]

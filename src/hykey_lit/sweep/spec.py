@@ -71,11 +71,13 @@ class ReportMetric:
     label: str
     key: str
     scale: float = 1.0
+    higher_is_better: bool = True
 
 
 # Test metrics a sweep file's ``report.metrics`` can name by label (or give as {label, key, scale}): the
 # registry's catalogue (``metrics/names.py``), as the runs log them in test.
-METRIC_CATALOGUE = {label: ReportMetric(m.label, m.logged("test"), m.scale) for label, m in CATALOGUE.items()}
+METRIC_CATALOGUE = {label: ReportMetric(m.label, m.logged("test"), m.scale, m.higher_is_better)
+                    for label, m in CATALOGUE.items()}
 DEFAULT_REPORT_METRICS = tuple(METRIC_CATALOGUE[m.label] for m in REPORT_DEFAULT)
 
 

@@ -9,12 +9,14 @@ from ..metrics.table import Cell, Table
 
 
 def _table_value(key: str, value: float) -> str:
-    """Every rate (a fraction in the files) in percent, counts as counts."""
+    """Every rate (a fraction in the files) in percent, counts as counts, the localisation in px."""
     name = key.rsplit("/", 1)[-1]
     if name in ("pairs", "failures"):
         return f"{value:.0f}"
     if name == "matches_per_pair":
         return f"{value:.1f}"
+    if name.startswith("loc"):
+        return f"{value:+.3f} px" if name.startswith(("loc_dx", "loc_dy")) else f"{value:.3f} px"
     return f"{100 * value:.2f} %"
 
 
