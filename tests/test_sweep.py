@@ -480,9 +480,9 @@ def test_bad_cells_are_refused_before_any_trial_starts(tmp_path: Path, tiny_data
 
 @pytest.mark.parametrize("extra, message", [
     ({"budget": 5}, "budget: a mapping is expected"),
-    ({"heartbeat": {"interval": "abc"}}, "heartbeat.interval: a whole number is expected, got 'abc'"),
+    ({"heartbeat": {"interval": "abc"}}, "heartbeat.interval: expected int, got abc"),
     ({"max_retry": -1}, "max_retry >= 0"),
-    ({"report": {"metrics": [{"label": "x"}]}}, "needs a label and a key"),
+    ({"report": {"metrics": [{"label": "x"}]}}, "report.metrics: 'key' is required"),
     ({"budget": {"trials": 3, "trial_minutes": 0}}, "budget.trial_minutes must be > 0"),
     ({"budget": {"trials": 3, "minutes": 5}}, r"budget: unknown keys \['minutes'\]"),
     ({"sampler": {"n_startup_trials": 0}}, "sampler.n_startup_trials must be >= 1"),
@@ -662,3 +662,41 @@ def test_a_worker_runs_any_queued_cell_of_the_file(tmp_path: Path, tiny_data: di
     with pytest.raises(KeyError, match=r"grid.yaml: the study queued cell 'C.r2', which the file does not have "
                                        r"\(its cells: A, B\)"):
         runner._stages(study.ask())
+
+
+def test_a_sweep_files_overrides_are_values_never_instantiated_while_parsing(tmp_path: Path) -> None:
+    """jsonargparse calls a ``{class_path: ...}`` it meets under a ``dict[str, Any]``: the schema keeps the
+    overrides bare, so reading the file imports and calls nothing (the marker file never appears)."""
+    marker = tmp_path / "called"
+    call = {"class_path": "os.system", "init_args": {"command": f"touch {marker}"}}
+    grid = tmp_path / "grid.yaml"
+    grid.write_text(yaml.safe_dump({"name": "g", "base": "tiny", "metric": "val/score", "fixed": {"a": call},
+                                    "scales": {"demo": {"b": call}}, "grid": [{"name": "c", "set": {"d": [call]},
+                                                                               "then": {"e": call}}]}))
+    search = tmp_path / "search.yaml"
+    search.write_text(yaml.safe_dump({"name": "s", "base": "tiny", "metric": "val/score",
+                                      "search": {"f": {"type": "categorical", "choices": [call, 1]}},
+                                      "start_from": [{"f": call}]}))
+    spec, searched = load_spec(grid), load_spec(search)
+    assert spec.fixed["a"] == call and spec.cell("c").overrides["d"] == [call] and spec.scales["demo"]["b"] == call
+    assert searched.params[0].choices == (call, 1) and searched.start_from == ({"f": call},)
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize("text, message", [
+    ("budget: {trials: abc}", "budget.trials: expected int, got abc"),
+    ("budget: {tirals: 3}", "budget: unknown keys ['tirals']; known: ['trial_minutes', 'trials']"),
+    ("direction: up", "direction: expected one of 'maximize', 'minimize', got up"),
+    ("report: true", "report: a mapping is expected"),
+    ("report: {metrics: [{label: x}]}", "report.metrics: 'key' is required"),
+    ("heartbeat: {interval: .inf}", "heartbeat.interval: expected int, got inf"),
+    ("pruner: {type: mean}", "pruner.type: expected one of 'median', 'none', got mean"),
+])
+def test_the_schema_names_the_key_of_a_wrong_type_or_an_unknown_key(tmp_path: Path, text: str,
+                                                                     message: str) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(f"name: x\nbase: tiny\nmetric: val/score\ngrid: [{{name: a}}]\n{text}\n")
+    with pytest.raises(SweepSpecError) as info:
+        load_spec(path)
+    assert str(info.value) == f"{path}: {message}" or str(info.value).startswith(f"{path}: {message}")
+    assert "\n" not in str(info.value)

@@ -7,6 +7,7 @@ config paths (``model.weights.epi``); see ``ablations/loss_terms.yaml`` for a co
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from dataclasses import dataclass, field, replace
@@ -15,15 +16,11 @@ from typing import Any
 
 import yaml
 
-from ..config_checks import ConfigError
 from ..metrics.names import CATALOGUE, REPORT_DEFAULT, logged_metrics
+from .sweep_file import ReportMetricEntry, SweepSpecError, parse_sweep_file
 
 SCALES = ("tiny", "demo", "paper")
 REPORT_LAYOUTS = ("terms", "schedule", "params")
-
-
-class SweepSpecError(ConfigError):
-    """A sweep file that cannot be run; the message names the file and the key."""
 
 
 @dataclass(frozen=True)
@@ -166,20 +163,14 @@ def _fail(path: Path, message: str) -> SweepSpecError:
     return SweepSpecError(f"{path}: {message}")
 
 
-def _overrides(path: Path, where: str, value: Any) -> dict[str, Any]:
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise _fail(path, f"{where} must be a mapping of dotted config keys to values, not {type(value).__name__}")
-    return dict(value)
-
-
 def _slug_ok(name: str) -> bool:
     return re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.+-]*", name) is not None
 
 
 def load_spec(path: str | Path) -> SweepSpec:
-    """Read and check a sweep file; every problem is a :class:`SweepSpecError` naming the file and key."""
+    """Read and check a sweep file; every problem is a :class:`SweepSpecError` naming the file and key. Types
+    and unknown keys are the schema's (``sweep_file.SweepFile``, parsed by jsonargparse); the checks here are
+    what a type cannot say."""
     path = Path(path)
     if not path.is_file():
         raise SweepSpecError(f"{path}: no such sweep file")
@@ -189,137 +180,93 @@ def load_spec(path: str | Path) -> SweepSpec:
         raise _fail(path, f"not valid YAML: {err}") from err
     if not isinstance(raw, dict):
         raise _fail(path, "a sweep file is a mapping (name, base, metric, grid or search, ...)")
-    known = {"name", "kind", "base", "metric", "direction", "storage", "runs_dir", "budget", "fixed", "replicates",
-             "compare_to", "scales", "grid", "search", "start_from", "sampler_seed", "sampler", "pruner", "heartbeat",
-             "max_retry", "report"}
-    unknown = set(raw) - known
-    if unknown:
-        raise _fail(path, f"unknown keys {sorted(unknown)}; known: {sorted(known)}")
     for key in ("name", "base", "metric"):
         if not raw.get(key):
             raise _fail(path, f"'{key}' is required")
-    name = str(raw["name"])
-    if not _slug_ok(name):
-        raise _fail(path, f"name {name!r}: use letters, digits, '_', '-', '.', '+' (it names folders and W&B groups)")
-    base = str(raw["base"])
-    if base not in SCALES and not (path.parent / base).is_file() and not Path(base).is_file():
-        raise _fail(path, f"base {base!r}: one of {SCALES} (a packaged config) or a config file")
-    direction = str(raw.get("direction", "maximize"))
-    if direction not in ("maximize", "minimize"):
-        raise _fail(path, f"direction {direction!r}: 'maximize' or 'minimize'")
-    metric = str(raw["metric"])
-    if metric != "val/score" and not metric.startswith("test/"):
-        raise _fail(path, f"metric {metric!r}: 'val/score' (best validation score) or a test metric 'test/...'")
-    if metric != "val/score":
-        _check_logged(path, "metric", metric)
-    scales = _overrides(path, "scales", raw.get("scales"))
-    for s, v in scales.items():
+    f = parse_sweep_file(path, raw)
+    if not _slug_ok(f.name):
+        raise _fail(path, f"name {f.name!r}: use letters, digits, '_', '-', '.', '+' (it names folders and W&B groups)")
+    if f.base not in SCALES and not (path.parent / f.base).is_file() and not Path(f.base).is_file():
+        raise _fail(path, f"base {f.base!r}: one of {SCALES} (a packaged config) or a config file")
+    if f.metric != "val/score" and not f.metric.startswith("test/"):
+        raise _fail(path, f"metric {f.metric!r}: 'val/score' (best validation score) or a test metric 'test/...'")
+    if f.metric != "val/score":
+        _check_logged(path, "metric", f.metric)
+    scales = {}
+    for s, v in (f.scales or {}).items():
         if s not in SCALES:
             raise _fail(path, f"scales.{s}: not one of {SCALES}")
-        scales[s] = _overrides(path, f"scales.{s}", v)
+        if v is not None and not isinstance(v, dict):
+            raise _fail(path, f"scales.{s}: a mapping of dotted config keys to values, not {type(v).__name__}")
+        scales[s] = dict(v or {})
 
-    cells: list[Cell] = []
-    grid, search = raw.get("grid"), raw.get("search")
-    if (grid is None) == (search is None):
+    if (f.grid is None) == (f.search is None):
         raise _fail(path, "give exactly one of 'grid' (named cells) or 'search' (a parameter space)")
-    if grid is not None:
-        if not isinstance(grid, list) or not grid:
+    cells: list[Cell] = []
+    if f.grid is not None:
+        if not f.grid:
             raise _fail(path, "grid must be a non-empty list of cells {name, set, then}")
-        for i, item in enumerate(grid):
-            if not isinstance(item, dict) or "name" not in item:
-                raise _fail(path, f"grid[{i}] needs a 'name'")
-            cname = str(item["name"])
-            if not _slug_ok(cname):
-                raise _fail(path, f"grid[{i}].name {cname!r}: use letters, digits, '_', '-', '.', '+'")
-            extra = set(item) - {"name", "set", "then", "label"}
-            if extra:
-                raise _fail(path, f"grid[{i}] ({cname}): unknown keys {sorted(extra)}; use name, set, then, label")
-            then = item.get("then")
-            cells.append(Cell(cname, _overrides(path, f"grid[{i}].set", item.get("set")),
-                              None if then is None else _overrides(path, f"grid[{i}].then", then),
-                              item.get("label")))
+        for i, item in enumerate(f.grid):
+            if not _slug_ok(item.name):
+                raise _fail(path, f"grid[{i}].name {item.name!r}: use letters, digits, '_', '-', '.', '+'")
+            cells.append(Cell(item.name, dict(item.set or {}), None if item.then is None else dict(item.then),
+                              item.label))
         names = [c.name for c in cells]
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
             raise _fail(path, f"grid cell names must be unique; repeated: {dupes}")
 
     params: list[Param] = []
-    if search is not None:
-        if not isinstance(search, dict) or not search:
+    if f.search is not None:
+        if not f.search:
             raise _fail(path, "search must map dotted config keys to {type: float|int|categorical, ...}")
-        for key, p in search.items():
-            if not isinstance(p, dict) or p.get("type") not in ("float", "int", "categorical"):
-                raise _fail(path, f"search.{key}: needs type float, int or categorical")
-            if p["type"] == "categorical":
-                if not isinstance(p.get("choices"), list) or not p["choices"]:
+        for key, p in f.search.items():
+            if p.type == "categorical":
+                if not p.choices:
                     raise _fail(path, f"search.{key}: categorical needs a non-empty list of 'choices'")
-                params.append(Param(key, "categorical", choices=tuple(p["choices"])))
-            else:
-                if "low" not in p or "high" not in p:
-                    raise _fail(path, f"search.{key}: needs low and high")
-                low, high = (_number(path, f"search.{key}.{end}", p[end]) for end in ("low", "high"))
-                if not low < high:
-                    raise _fail(path, f"search.{key}: needs low < high, got {low:g} and {high:g}")
-                params.append(Param(key, p["type"], low, high, bool(p.get("log", False))))
+                params.append(Param(key, "categorical", choices=tuple(p.choices)))
+                continue
+            if p.low is None or p.high is None:
+                raise _fail(path, f"search.{key}: needs low and high")
+            if not p.low < p.high:
+                raise _fail(path, f"search.{key}: needs low < high, got {p.low:g} and {p.high:g}")
+            params.append(Param(key, p.type, p.low, p.high, p.log))
 
-    start_from = _start_from(path, raw.get("start_from"), params)
-    budget = _mapping(path, "budget", raw.get("budget"))
-    trials = _integer(path, "budget.trials", budget.get("trials", len(cells) if cells else 20))
+    start_from = _start_from(path, f.start_from, params)
+    trials = f.budget.trials if f.budget.trials is not None else len(cells) if cells else 20
     if trials < 1:
         raise _fail(path, "budget.trials must be >= 1")
-    unknown_budget = set(budget) - {"trials", "trial_minutes"}
-    if unknown_budget:
-        raise _fail(path, f"budget: unknown keys {sorted(unknown_budget)}; known: trials, trial_minutes")
-    trial_minutes = None
-    if budget.get("trial_minutes") is not None:
-        trial_minutes = _number(path, "budget.trial_minutes", budget["trial_minutes"])
-        if not trial_minutes > 0:
-            raise _fail(path, f"budget.trial_minutes must be > 0, got {trial_minutes:g}")
-    heartbeat = _mapping(path, "heartbeat", raw.get("heartbeat"))
-    interval = _integer(path, "heartbeat.interval", heartbeat.get("interval", 30))
-    grace = _integer(path, "heartbeat.grace", heartbeat.get("grace", 90))
-    max_retry = _integer(path, "max_retry", raw.get("max_retry", 2))
-    replicates = _integer(path, "replicates", raw.get("replicates", 1))
-    if replicates < 1:
-        raise _fail(path, f"replicates: must be >= 1, got {replicates}")
-    if interval < 1 or grace < 1 or max_retry < 0:
+    trial_minutes = f.budget.trial_minutes
+    if trial_minutes is not None and not (math.isfinite(trial_minutes) and trial_minutes > 0):
+        raise _fail(path, f"budget.trial_minutes must be > 0, got {trial_minutes:g}")
+    if f.replicates < 1:
+        raise _fail(path, f"replicates: must be >= 1, got {f.replicates}")
+    interval, grace = f.heartbeat.interval, f.heartbeat.grace
+    if interval < 1 or grace < 1 or f.max_retry < 0:
         raise _fail(path, "heartbeat.interval and heartbeat.grace must be >= 1 s, max_retry >= 0; got "
-                          f"{interval}, {grace}, {max_retry}")
-    report = _mapping(path, "report", raw.get("report"))
-    layout = str(report.get("layout", "terms" if cells else "params"))
-    compare_to = report.get("compare_to", raw.get("compare_to"))
-    if compare_to is not None and str(compare_to) not in {c.name for c in cells}:
+                          f"{interval}, {grace}, {f.max_retry}")
+    layout = f.report.layout or ("terms" if cells else "params")
+    compare_to = f.report.compare_to if f.report.compare_to is not None else f.compare_to
+    if compare_to is not None and compare_to not in {c.name for c in cells}:
         raise _fail(path, f"compare_to {compare_to!r}: not a grid cell; the cells are {[c.name for c in cells]}")
-    if layout not in REPORT_LAYOUTS:
-        raise _fail(path, f"report.layout {layout!r}: one of {REPORT_LAYOUTS}")
-    if not isinstance(report.get("metrics", []), list):
-        raise _fail(path, "report.metrics: a list of catalogue labels or {label, key, scale} mappings")
-    metrics = tuple(_report_metric(path, m) for m in report.get("metrics", [])) or DEFAULT_REPORT_METRICS
-    sampler = _mapping(path, "sampler", raw.get("sampler"))
-    if set(sampler) - {"n_startup_trials"}:
-        raise _fail(path, f"sampler: unknown keys {sorted(set(sampler) - {'n_startup_trials'})}; known: "
-                          "n_startup_trials (the seed is sampler_seed)")
-    startup = _integer(path, "sampler.n_startup_trials", sampler.get("n_startup_trials", 10))
-    if startup < 1:
-        raise _fail(path, f"sampler.n_startup_trials must be >= 1, got {startup}")
-    pruner = raw.get("pruner")
-    if pruner is not None and (not isinstance(pruner, dict) or pruner.get("type") not in ("median", "none")
-                               or set(pruner) - {"type", "n_startup_trials", "n_warmup_steps"}):
-        raise _fail(path, "pruner: {type: median, n_startup_trials: N, n_warmup_steps: N} or {type: none}")
-    for key in ("n_startup_trials", "n_warmup_steps"):
-        if pruner is not None and key in pruner and _integer(path, f"pruner.{key}", pruner[key]) < 0:
-            raise _fail(path, f"pruner.{key} must be >= 0")
+    metrics = tuple(_report_metric(path, m) for m in f.report.metrics) or DEFAULT_REPORT_METRICS
+    if f.sampler.n_startup_trials < 1:
+        raise _fail(path, f"sampler.n_startup_trials must be >= 1, got {f.sampler.n_startup_trials}")
+    pruner = None
+    if f.pruner is not None:
+        pruner = {k: v for k, v in dataclasses.asdict(f.pruner).items() if v is not None}
+        for key in ("n_startup_trials", "n_warmup_steps"):
+            if pruner.get(key, 0) < 0:
+                raise _fail(path, f"pruner.{key} must be >= 0")
     return SweepSpec(
-        path=path, name=name, kind=str(raw.get("kind", "grid" if cells else "search")), base=base,
-        metric=metric, direction=direction,
-        storage=str(raw.get("storage", f"sqlite:///runs/sweeps/{name}.db")),
-        runs_dir=str(raw.get("runs_dir", "runs/sweeps")), trials=trials, trial_minutes=trial_minutes,
-        fixed=_overrides(path, "fixed", raw.get("fixed")), scales=scales, cells=tuple(cells), params=tuple(params),
-        start_from=start_from, sampler_seed=_integer(path, "sampler_seed", raw.get("sampler_seed", 0)),
-        sampler_startup_trials=startup, pruner=pruner,
-        heartbeat_interval=interval, grace_period=grace, max_retry=max_retry, report_layout=layout,
-        report_metrics=metrics, replicates=1, compare_to=None if compare_to is None else str(compare_to),
-    ).expanded(replicates, None)
+        path=path, name=f.name, kind=f.kind or ("grid" if cells else "search"), base=f.base,
+        metric=f.metric, direction=f.direction, storage=f.storage or f"sqlite:///runs/sweeps/{f.name}.db",
+        runs_dir=f.runs_dir, trials=trials, trial_minutes=trial_minutes, fixed=dict(f.fixed or {}), scales=scales,
+        cells=tuple(cells), params=tuple(params), start_from=start_from, sampler_seed=f.sampler_seed,
+        sampler_startup_trials=f.sampler.n_startup_trials, pruner=pruner, heartbeat_interval=interval,
+        grace_period=grace, max_retry=f.max_retry, report_layout=layout, report_metrics=metrics, replicates=1,
+        compare_to=compare_to,
+    ).expanded(f.replicates, None)
 
 
 def _start_from(path: Path, value: Any, params: list[Param]) -> tuple[dict[str, Any], ...]:
@@ -348,13 +295,6 @@ def _start_from(path: Path, value: Any, params: list[Param]) -> tuple[dict[str, 
     return tuple(out)
 
 
-def _number(path: Path, key: str, value: Any) -> float:
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise _fail(path, f"{key}: {value!r} is not a number") from None
-
-
 def logged_test_metrics() -> set[str]:
     """Every ``test/...`` key a run logs (``metrics/names.py``)."""
     return logged_metrics("test")
@@ -368,30 +308,15 @@ def _check_logged(path: Path, where: str, key: str) -> None:
         raise _fail(path, f"{where}: no run logs {key!r}; close to it: {', '.join(close)}")
 
 
-def _report_metric(path: Path, entry: Any) -> ReportMetric:
+def _report_metric(path: Path, entry: str | ReportMetricEntry) -> ReportMetric:
     """A catalogue label (``mAA@10``) or a mapping {label, key, scale}."""
     if isinstance(entry, str):
         if entry not in METRIC_CATALOGUE:
             raise _fail(path, f"report.metrics: unknown metric {entry!r}; the catalogue has "
                               f"{sorted(METRIC_CATALOGUE)}, or give {{label: ..., key: test/..., scale: ...}}")
         return METRIC_CATALOGUE[entry]
-    if not isinstance(entry, dict) or "key" not in entry or "label" not in entry:
-        raise _fail(path, f"report.metrics: {entry!r} needs a label and a key (or is a catalogue label)")
-    _check_logged(path, "report.metrics", str(entry["key"]))
-    return ReportMetric(str(entry["label"]), str(entry["key"]), _number(path, "report.metrics.scale",
-                                                                       entry.get("scale", 1.0)))
+    _check_logged(path, "report.metrics", entry.key)
+    known = next((m for m in METRIC_CATALOGUE.values() if m.key == entry.key), None)  # its direction
+    return ReportMetric(entry.label, entry.key, entry.scale, known.higher_is_better if known else True)
 
 
-def _mapping(path: Path, key: str, value: Any) -> dict[str, Any]:
-    if value is None:
-        return {}
-    if not isinstance(value, dict):
-        raise _fail(path, f"{key}: a mapping is expected (e.g. {key}: {{...: ...}}), got {value!r}")
-    return value
-
-
-def _integer(path: Path, key: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or \
-            int(value) != value:
-        raise _fail(path, f"{key}: a whole number is expected, got {value!r}")
-    return int(value)
