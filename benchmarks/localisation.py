@@ -26,7 +26,8 @@ from hykey_lit.evaluation.protocols import resolve_protocol
 def _row(name: str, overall: dict[str, float]) -> list[str]:
     return [name, *(f"{overall[f'planar/{k}@3']:.3f}" for k in ("loc", "loc_median", "loc_p90")),
             f"({overall['planar/loc_dx@3']:+.3f}, {overall['planar/loc_dy@3']:+.3f})",
-            *(f"{100 * overall[f'planar/{k}@1']:.2f}" for k in ("mma", "mha")), f"{100 * overall['planar/rep_auc']:.2f}"]
+            *(f"{100 * overall[f'planar/{k}@1']:.2f}" for k in ("mma", "mha")),
+            f"{100 * overall['planar/rep_auc']:.2f}"]
 
 
 def main(argv: list[str] | None = None) -> None:

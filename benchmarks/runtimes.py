@@ -1,11 +1,13 @@
 """Frames per second of the network and its detector on this machine's runtimes, as ratios measured in one run.
 
     python benchmarks/runtimes.py [--threads N] [--repeats 5] [--sizes 160x256 272x512] [--presets demo paper]
+        [--heads paper full-resolution]
 
 Rows: eager PyTorch with the CPU kernels (``implementation="auto"`` on a CPU), eager PyTorch with the plain
 layers, ``torch.compile`` of the plain layers, and onnxruntime (CPU) on the graph ``export --onnx`` writes; each
 at the widths of the packaged demo and paper configs (read from them), batch 1, 1,024 keypoints. The ratio
-is against eager PyTorch with the CPU kernels. ``benchmarks/inference.py --runtime onnxruntime`` runs this.
+is against eager PyTorch with the CPU kernels. ``--heads``: the paper's head, and the head with a full-resolution
+path (``HyKeyNet(full_resolution=True)``). ``benchmarks/inference.py --runtime onnxruntime`` runs this.
 """
 
 from __future__ import annotations
@@ -45,6 +47,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--sizes", nargs="+", default=["160x256", "272x512"])
     parser.add_argument("--presets", nargs="+", default=["demo", "paper"], choices=["demo", "paper"],
                         help="the packaged configs whose network widths are timed")
+    parser.add_argument("--heads", nargs="+", default=["paper"], choices=["paper", "full-resolution"],
+                        help="the head: the paper's, or with the full-resolution path")
     parser.add_argument("--no-compile", action="store_true", help="skip torch.compile (it needs a C++ compiler)")
     args = parser.parse_args(argv)
     import onnxruntime as ort
@@ -54,11 +58,11 @@ def main(argv: list[str] | None = None) -> None:
     options.intra_op_num_threads = args.threads
     print(f"cpu, {args.threads} threads, torch {torch.__version__}, onnxruntime {ort.__version__}", flush=True)
     rows = []
-    for preset in args.presets:
+    for preset, head in ((p, h) for p in args.presets for h in args.heads):
         channels, dim = preset_widths(preset)
-        width = widths_label(preset, channels, dim)
+        width = widths_label(preset, channels, dim) + ("" if head == "paper" else ", full-res head")
         torch.manual_seed(0)
-        net = HyKeyNet(channels=channels, dim=dim).eval()
+        net = HyKeyNet(channels=channels, dim=dim, full_resolution=head == "full-resolution").eval()
         with tempfile.TemporaryDirectory() as folder:
             path = export_onnx(net, Path(folder) / "net.onnx", top_k=args.top_k)
             session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])

@@ -137,6 +137,12 @@ def test_overrides_merge_in_order(tmp_path: Path, tiny_data: dict) -> None:
     set_dotted(config, "model.weights", {"rp": 0.0})
     set_dotted(config, "model.network.init_args.dim", 4)
     assert config["model"]["weights"] == {"pk": 0.5, "rp": 0.0} and config["model"]["network"]["init_args"]["dim"] == 4
+    # the same class merges its arguments; another class replaces the mapping (HyKeyNet's are not HSAlikeNet's)
+    config["model"]["network"] = {"class_path": "hykey_lit.HyKeyNet", "init_args": {"dim": 4, "full_resolution": True}}
+    set_dotted(config, "model.network", {"class_path": "hykey_lit.HyKeyNet", "init_args": {"dim": 8}})
+    assert config["model"]["network"]["init_args"] == {"dim": 8, "full_resolution": True}
+    set_dotted(config, "model.network", {"class_path": "hykey_lit.models.HSAlikeNet", "init_args": {"dim": 16}})
+    assert config["model"]["network"] == {"class_path": "hykey_lit.models.HSAlikeNet", "init_args": {"dim": 16}}
     spec = load_spec(write_sweep(tmp_path, tiny_data))
     config = trial_config(spec, None, {"trainer.max_epochs": 3}, parse_sets(["trainer.max_epochs=4", "model.lr=0.01"]))
     assert config["trainer"]["max_epochs"] == 4 and config["model"]["lr"] == 0.01  # --set wins

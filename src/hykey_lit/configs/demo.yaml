@@ -19,6 +19,7 @@ model:
     init_args:
       channels: [16, 32, 64]
       dim: 32
+      full_resolution: true   # the head also sees stage 1 before its pool (docs/decisions.md, "A full-resolution path")
   weights: {pk: 0.5, rp: 1.0, rel: 1.0, desc: 2.02, epi: 0.0895}
   epi_warmup_epochs: 5
   top_k: 300

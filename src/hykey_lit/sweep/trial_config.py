@@ -14,7 +14,14 @@ from .spec import SCALES, SweepSpec, scale_label
 
 
 def set_dotted(config: dict[str, Any], key: str, value: Any) -> None:
-    """``set_dotted(cfg, "model.weights.epi", 0)``; a mapping value is merged into an existing mapping."""
+    """``set_dotted(cfg, "model.weights.epi", 0)``; a mapping value is merged into an existing mapping, except
+    that a mapping naming another ``class_path`` replaces it (another class: the old one's ``init_args`` are not
+    its arguments).
+
+    Written here: jsonargparse merges namespaces, but turning a plain dict into one (``dict_to_namespace``) is
+    deprecated since 4.43, and parsing the overrides against the fit's types would import and call their
+    ``class_path`` values while a sweep only records them (sweep/sweep_file.py). The fit's LightningCLI parses the
+    merged config."""
     node = config
     parts = key.split(".")
     for part in parts[:-1]:
@@ -24,7 +31,10 @@ def set_dotted(config: dict[str, Any], key: str, value: Any) -> None:
             node[part] = child
         node = child
     last = parts[-1]
-    if isinstance(value, dict) and isinstance(node.get(last), dict):
+    old = node.get(last)
+    other_class = isinstance(value, dict) and isinstance(old, dict) and "class_path" in value and \
+        value["class_path"] != old.get("class_path")
+    if isinstance(value, dict) and isinstance(old, dict) and not other_class:
         merged = copy.deepcopy(node[last])
         for k, v in value.items():
             set_dotted(merged, str(k), v)
