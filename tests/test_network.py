@@ -206,3 +206,25 @@ def test_the_paper_network_keeps_its_arguments_and_refuses_other_conventions() -
         HyKeyNet(upsample="nearest")
     full = HyKeyNet(channels=(4, 8, 8), dim=8, full_resolution=True)
     assert full.init_args["full_resolution"] is True and full.head_conv.in_channels == 4 + 4 + 8 + 8
+
+
+@pytest.mark.parametrize("implementation", ["plain", "cpu"])
+def test_the_full_resolution_path_adds_to_the_paper_head(implementation: str) -> None:
+    """The full-resolution map enters the head's first convolution as extra input channels: with their weights
+    zero the network is the paper's with the same other weights (to float rounding), with the paper's weights."""
+    torch.manual_seed(5)
+    paper = HyKeyNet(channels=(4, 8, 8), dim=8, implementation=implementation).double().eval()
+    full = HyKeyNet(channels=(4, 8, 8), dim=8, implementation=implementation, full_resolution=True).double().eval()
+    state = paper.state_dict()
+    weight = state["head_conv.weight"]
+    state["head_conv.weight"] = torch.cat([torch.zeros_like(weight[:, :4]), weight], dim=1)  # full map first
+    full.load_state_dict(state)
+    x = torch.rand(1, 16, 64, 96, dtype=torch.float64) * 0.6 + 0.2
+    with torch.no_grad():
+        a, b = paper(x), full(x)
+    assert (a["scores"] - b["scores"]).abs().max() < 1e-12
+    assert (a["descriptors"] - b["descriptors"]).abs().max() < 1e-12
+    state["head_conv.weight"][:, :4] = 0.1  # and the path does change the maps
+    full.load_state_dict(state)
+    with torch.no_grad():
+        assert (full(x)["scores"] - a["scores"]).abs().max() > 1e-3
