@@ -149,7 +149,7 @@ def test_sweep_files_are_checked_before_any_trial(tmp_path: Path, capsys: pytest
     cases = {
         space + "report:\n  metrics:\n    - {label: m, key: test/pose/maa@11}\n":
             "report.metrics: no run logs 'test/pose/maa@11'; close to it: test/pose/maa@10",
-        "search:\n  model.lr: {type: float, low: abc, high: 0.1}\n": "search.model.lr.low: 'abc' is not a number",
+        "search:\n  model.lr: {type: float, low: abc, high: 0.1}\n": "search.model.lr.low: expected float, got abc",
     }
     for i, (body, message) in enumerate(cases.items()):
         path = tmp_path / f"s{i}.yaml"

@@ -107,15 +107,34 @@ class SweepFile:
     report: ReportEntry = field(default_factory=ReportEntry)
 
 
-def _parser() -> ArgumentParser:
+def _parser(schema: type = SweepFile) -> ArgumentParser:
     parser = ArgumentParser(exit_on_error=False)
-    parser.add_argument("--sweep", type=SweepFile)
+    parser.add_argument("--sweep", type=schema)
     return parser
 
 
-def _entry_at(key: str) -> type | None:
+def _check_entries(path: Path, raw: dict[str, Any]) -> None:
+    """Each grid cell and search dimension on its own first, so that a refusal names its cell or key
+    (jsonargparse names the list or the mapping only)."""
+    entries = []
+    if isinstance(raw.get("grid"), list):
+        entries += [(f"grid[{i}]", item, GridCellEntry) for i, item in enumerate(raw["grid"])]
+    if isinstance(raw.get("search"), dict):
+        entries += [(f"search.{key}", item, SearchParamEntry) for key, item in raw["search"].items()]
+    for where, item, schema in entries:
+        if not isinstance(item, dict):
+            raise SweepSpecError(f"{path}: {where}: a mapping is expected, got {item!r}")
+        parser = _parser(schema)
+        try:
+            parser.parse_object({"sweep": copy.deepcopy(item)})
+        except ArgumentError as err:
+            inner, what = _describe(err, schema)
+            raise SweepSpecError(f"{path}: {'.'.join(p for p in (where, inner) if p)}: {what}") from None
+
+
+def _entry_at(key: str, schema: type = SweepFile) -> type | None:
     """The dataclass of a (dotted) key of the file, for the known keys of a refusal."""
-    node: Any = SweepFile
+    node: Any = schema
     for part in [p for p in key.split(".") if p]:
         if not dataclasses.is_dataclass(node):
             return None
@@ -146,15 +165,14 @@ def _expected(text: str) -> str:
     return " or ".join(names) if names else "another value"
 
 
-def _refusal(path: Path, err: Exception) -> SweepSpecError:
-    """jsonargparse's (several-line, nested) message as one line: the key, what is wrong, the value given."""
+def _describe(err: Exception, schema: type = SweepFile) -> tuple[str, str]:
+    """jsonargparse's (several-line, nested) message as (the key, what is wrong with the value given)."""
     text = str(err)
-    keys = [k for k in re.findall(r'[Kk]ey "([^"]*)"', text)]
-    where = ".".join(k.removeprefix("sweep").lstrip(".") for k in keys if k.removeprefix("sweep").lstrip("."))
+    keys = [k.removeprefix("sweep").lstrip(".") for k in re.findall(r'[Kk]ey "([^"]*)"', text)]
+    where = ".".join(k for k in keys if k)
     required = re.search(r"the following arguments are required: ([\w.]+)", text)
     if required:
-        name = required[1].removeprefix("sweep.")
-        return SweepSpecError(f"{path}: {where + ': ' if where else ''}'{name}' is required")
+        return where, f"'{required[1].removeprefix('sweep.')}' is required"
     unknown = re.findall(r"does not accept (?:nested key|option) '([^']+)'|Option '([^']+)' is not accepted", text)
     names = sorted({a or b for a, b in unknown})
     if names:
@@ -163,12 +181,12 @@ def _refusal(path: Path, err: Exception) -> SweepSpecError:
         if len(names) == 1 and "." in names[0]:  # a nested key under a group of the file (budget.tirals)
             head, _, last = names[0].rpartition(".")
             where, names = ".".join(p for p in (where, head) if p), [last]
-        entry = _entry_at(where)
+        entry = _entry_at(where, schema)
         known = f"; known: {sorted(f.name for f in dataclasses.fields(entry))}" if entry else ""
-        return SweepSpecError(f"{path}: {where + ': ' if where else ''}unknown keys {names}{known}")
+        return where, f"unknown keys {names}{known}"
     given = re.search(r"(?:Given value|Got value): (.*)", text)
     value = f", got {given[1].strip()[:80]}" if given else ""
-    return SweepSpecError(f"{path}: {where or 'the file'}: expected {_expected(text)}{value}")
+    return where, f"expected {_expected(text)}{value}"
 
 
 def parse_sweep_file(path: Path, raw: dict[str, Any]) -> SweepFile:
@@ -180,8 +198,10 @@ def parse_sweep_file(path: Path, raw: dict[str, Any]) -> SweepFile:
                 not isinstance(raw[f.name], dict):
             raise SweepSpecError(f"{path}: {f.name}: a mapping is expected (e.g. {f.name}: {{...: ...}}), got "
                                  f"{raw[f.name]!r}")
+    _check_entries(path, raw)
     parser = _parser()
     try:  # parse_object rewrites what it is given: a copy
         return parser.instantiate(parser.parse_object({"sweep": copy.deepcopy(raw)})).sweep
     except ArgumentError as err:
-        raise _refusal(path, err) from None
+        where, what = _describe(err)
+        raise SweepSpecError(f"{path}: {where + ': ' if where else ''}{what}") from None
