@@ -1,7 +1,8 @@
 # Where HyKey's points lose their precision (issue "points that stay put", docs/decisions.md): the demo recipe's
 # network with the paper's head (its finest input the 1/2-resolution map after the first max-pool), with the
 # coarse maps upsampled on their pixel centres instead of the paper's align-corners, and with the head that also
-# sees the first stage before its pool (the default of configs/demo.yaml). Each cell is trained with
+# sees the first stage before its pool (the default of configs/demo.yaml), and that head with three times the
+# reprojection weight. Each cell is trained with
 # `replicates` seeds and tested on the same pairs; the report gives paired differences against the paper's head
 # over seeds and pairs, the localisation among them (Loc@3 px: lower is better).
 #   HYKEY_SWEEP_THREADS=1 python -m hykey_lit.sweep run ablations/head_resolution.yaml --workers 2
@@ -21,6 +22,10 @@ grid:
     label: pixel-centre upsampling
     set: {model.network.init_args: {full_resolution: false, upsample: pixel-centres}}
   - {name: full-res-head, label: full-resolution head}
+  # does the reprojection term still limit the precision? (one seed, docs/expected_numbers.md: a lead, not a result)
+  - name: full-res-rp3
+    label: full-resolution head, 3x L_rp
+    set: {model.weights: {rp: 3.0}}
 report:
   layout: params
   compare_to: paper-head
