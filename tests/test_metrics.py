@@ -518,3 +518,6 @@ def test_localisation_of_correct_matches_against_a_hand_computation() -> None:
     assert np.isnan(far["loc"][0]) and far["loc_hist"].sum() == 0
     metrics.update_pair(far)
     assert float(metrics.compute()["loc@3"]) == pytest.approx(float(values["loc@3"]))
+    alone = PlanarMetrics(THRESHOLDS)
+    alone.update_pair(far)
+    assert not any(k.startswith("loc") for k in alone.compute())  # no correct match anywhere: no number

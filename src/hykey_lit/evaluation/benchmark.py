@@ -257,7 +257,8 @@ def evaluate(detector: EvaluatedDetector, config: EvalConfig, out: Path, overwri
                 values["exact/precision@3"] = float(np.mean(precision))
                 values["exact/recall@3"] = float(np.mean(recall))
                 loc = [r["exact_loc"] for r in pose_rows if np.isfinite(r.get("exact_loc", np.nan))]
-                values["exact/loc@3"] = float(np.mean(loc)) if loc else float("nan")
+                if loc:  # no correct exact match: no localisation
+                    values["exact/loc@3"] = float(np.mean(loc))
             results["overall"] = values
         else:
             results["scenes"][key] = values

@@ -280,13 +280,13 @@ class PlanarMetrics(Metric):
         corner = concatenated(self.corner_errors).cpu().numpy()
         for t in CORNER_THRESHOLDS:
             out[f"h_auc@{t:g}"] = torch.tensor(error_auc(corner, t), dtype=torch.float64)
-        loc = self.loc_sums / self.loc_pairs if self.loc_pairs > 0 else torch.full((3,), float("nan"))
-        t = f"{LOC_PX:g}"
-        for k, v in zip(("loc", "loc_dx", "loc_dy"), loc):
-            out[f"{k}@{t}"] = v.to(torch.float64)
-        hist = self.loc_hist.cpu().numpy()
-        for name, q in (("loc_median", 0.5), ("loc_p90", 0.9)):
-            out[f"{name}@{t}"] = torch.tensor(histogram_quantile(hist, q), dtype=torch.float64)
+        if self.loc_pairs > 0:  # no correct match in any pair: no localisation (absent, as pose without pairs)
+            t = f"{LOC_PX:g}"
+            for k, v in zip(("loc", "loc_dx", "loc_dy"), self.loc_sums / self.loc_pairs):
+                out[f"{k}@{t}"] = v.to(torch.float64)
+            hist = self.loc_hist.cpu().numpy()
+            for name, q in (("loc_median", 0.5), ("loc_p90", 0.9)):
+                out[f"{name}@{t}"] = torch.tensor(histogram_quantile(hist, q), dtype=torch.float64)
         out["pairs"] = self.pairs
         out["matches_per_pair"] = self.matches / n
         return out
