@@ -200,6 +200,16 @@ def test_the_reference_export_is_the_releases_folder_and_its_yaml_rebuilds_the_w
     assert all((want[k] == got[k]).all() for k in ("keypoints", "scores", "descriptors"))
     file_form = export_main([str(fit_ckpt), "--to", "reference", str(tmp_path / "single" / "hykey.ckpt")])
     assert file_form == tmp_path / "single" / "hykey.ckpt" and (tmp_path / "single" / "train_hykey.yaml").is_file()
+    # a network with the full-resolution head is refused: the reference code cannot build it
+    full = HyKeyLitModule(network=HyKeyNet(channels=(8, 16, 32), dim=32, full_resolution=True))
+    full_ckpt = tmp_path / "full" / "checkpoints" / "epoch001-score0.5000.ckpt"
+    full_ckpt.parent.mkdir(parents=True)
+    torch.save({"epoch": 1, "state_dict": {f"network.{k}": v for k, v in full.network.state_dict().items()},
+                "hyper_parameters": dict(full.hparams)}, full_ckpt)
+    with pytest.raises(CheckpointError, match="departs from it \\(full_resolution: True\\)"):
+        export_main([str(full_ckpt), "--to", "reference", str(tmp_path / "full-export")])
+    assert not (tmp_path / "full-export").exists()
+    assert load_detector(full_ckpt).network.full_resolution  # and it reads back as what it is
 
 
 def test_harmless_unknown_objects_stand_in_and_are_described(tmp_path: Path) -> None:
