@@ -22,7 +22,7 @@ grid:
     label: pixel-centre upsampling
     set: {model.network.init_args: {full_resolution: false, upsample: pixel-centres}}
   - {name: full-res-head, label: full-resolution head}
-  # does the reprojection term still limit the precision? (one seed, docs/expected_numbers.md: a lead, not a result)
+  # does the reprojection term still limit the precision? (measured by hand, 3 seeds: 0.03 px; docs/expected_numbers.md)
   - name: full-res-rp3
     label: full-resolution head, 3x L_rp
     set: {model.weights: {rp: 3.0}}
