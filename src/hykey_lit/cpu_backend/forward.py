@@ -61,10 +61,8 @@ def head_map(net: HyKeyNet, features: list[Tensor], size: tuple[int, int], h: in
     # (``upsampled_conv``: exact, ~10x fewer operations, but not for the 1/2-resolution map); a full-resolution
     # map (``full_resolution``) is convolved as it is
     weights = weight.split([f.shape[1] for f in features], dim=1)
-    full = features[:-3]
-    fine, *coarse = features[-3:]
-    *weight_full, weight_fine, w2, w3 = weights
-    weight_coarse = [w2, w3]
+    full, (fine, *coarse) = features[:-3], features[-3:]
+    weight_full, (weight_fine, *weight_coarse) = weights[:-3], weights[-3:]
     corners = net.upsample == "align-corners"
     up = F.interpolate(fine, size=size, mode="bilinear", align_corners=corners)[..., :rows, :cols]
     pre = conv3x3(up, weight_fine.contiguous(memory_format=torch.channels_last), bias)
