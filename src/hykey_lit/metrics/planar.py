@@ -46,13 +46,14 @@ def localisation(offsets: Tensor) -> dict[str, np.ndarray]:
     """Localisation of one pair from the (M, 2) offsets detected minus true position (px) of its matches: over
     the correct ones (|offset| <= LOC_PX), the mean and median error, the mean offset (a bias of the detector's
     coordinates shows there, not in the spread) and the errors' histogram; NaN where no match is correct."""
-    err = offsets.double().norm(dim=1).cpu().numpy()
+    off = offsets.double().cpu()  # once: the errors and the mean offset read the same float64 copy
+    err = off.norm(dim=1).numpy()
     correct = err <= LOC_PX
     hist = np.histogram(err[correct], bins=LOC_BINS, range=(0.0, LOC_PX))[0].astype(np.float64)
     if not correct.any():
         nan = np.array([np.nan])
         return {"loc": nan, "loc_median": nan, "loc_dx": nan, "loc_dy": nan, "loc_hist": hist}
-    bias = offsets.double().cpu().numpy()[correct].mean(axis=0)
+    bias = off.numpy()[correct].mean(axis=0)
     return {"loc": np.array([err[correct].mean()]), "loc_median": np.array([np.median(err[correct])]),
             "loc_dx": bias[:1], "loc_dy": bias[1:], "loc_hist": hist}
 
