@@ -39,6 +39,11 @@ def _seconds(call: Callable[[], object], repeats: int) -> float:
     return statistics.median(times)
 
 
+# --heads: the label's suffix and HyKeyNet's arguments
+HEADS = {"paper": ("", {}), "full-resolution": (", full-res head", {"full_resolution": True}),
+         "full-resolution-refined": (", full-res head, refinement r 2", {"full_resolution": True, "refine_radius": 2})}
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
@@ -47,8 +52,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--sizes", nargs="+", default=["160x256", "272x512"])
     parser.add_argument("--presets", nargs="+", default=["demo", "paper"], choices=["demo", "paper"],
                         help="the packaged configs whose network widths are timed")
-    parser.add_argument("--heads", nargs="+", default=["paper"], choices=["paper", "full-resolution"],
-                        help="the head: the paper's, or with the full-resolution path")
+    parser.add_argument("--heads", nargs="+", default=["paper"], choices=sorted(HEADS),
+                        help="the head: the paper's, with the full-resolution path, and that with the learned "
+                             "keypoint refinement")
     parser.add_argument("--no-compile", action="store_true", help="skip torch.compile (it needs a C++ compiler)")
     args = parser.parse_args(argv)
     import onnxruntime as ort
@@ -60,9 +66,9 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     for preset, head in ((p, h) for p in args.presets for h in args.heads):
         channels, dim = preset_widths(preset)
-        width = widths_label(preset, channels, dim) + ("" if head == "paper" else ", full-res head")
+        width = widths_label(preset, channels, dim) + HEADS[head][0]
         torch.manual_seed(0)
-        net = HyKeyNet(channels=channels, dim=dim, full_resolution=head == "full-resolution").eval()
+        net = HyKeyNet(channels=channels, dim=dim, **HEADS[head][1]).eval()
         with tempfile.TemporaryDirectory() as folder:
             path = export_onnx(net, Path(folder) / "net.onnx", top_k=args.top_k)
             session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])

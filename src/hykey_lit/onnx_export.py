@@ -2,7 +2,8 @@
 
 The graph takes a normalised cube ``cube`` (B, C, H, W) in [0, 1], any H, W >= 16 (padded inside the graph to the
 network's multiple of 32, as ``HyKeyNet`` pads), and returns the dense maps and DKD's keypoints as far as ONNX carries
-them: max-pool NMS, the border, top-k and the soft-argmax refinement are all ordinary operators.
+them: max-pool NMS, the border, top-k, the soft-argmax and a learned refinement (``HyKeyNet(refine_radius=...)``:
+bilinear patches and small convolutions) are all ordinary operators.
 
 Outputs: ``scores`` (B, 1, H, W), ``descriptors`` (B, D, H, W) unit norm (both zero outside the validity mask),
 ``keypoints`` (B, K, 2) pixels (x, y), ``keypoint_scores`` (B, K), ``keypoint_descriptors`` (B, K, D) and
@@ -45,7 +46,12 @@ class ExportableDetector(nn.Module):
         multiple = net.pad_multiple
         x = F.pad(x, (0, (multiple - w % multiple) % multiple, 0, (multiple - h % multiple) % multiple))
         maps = net.finish(*net.dense(x), valid)
-        found = detect_keypoints(maps["scores"], self.top_k, net.radius, net.temperature)
+        mode = net.keypoint_refinement()
+        found = detect_keypoints(maps["scores"], self.top_k, net.radius, net.temperature,
+                                 subpixel="quadratic" if mode == "quadratic" else "soft-argmax")
+        if mode == "learned":  # as ``DenseKeypointNet.extract``: the refinement reads the input view and the scores
+            maps["input"] = x[..., :h, :w]
+            found.keypoints = net.refine(maps, found.keypoints)
         descriptors = sample_descriptors(maps["descriptors"], found.keypoints)
         return maps["scores"], maps["descriptors"], found.keypoints, found.scores, descriptors, found.valid
 

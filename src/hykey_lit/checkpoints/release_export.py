@@ -28,7 +28,7 @@ def export_reference(checkpoint: str | Path, out: str | Path) -> Path:
         what = type(network).__name__ + (" on a reduced input" if getattr(network, "view", None) else "")
         raise CheckpointError(f"{loaded.path}: the release's layout holds a HyKeyNet on the 16 bands; this "
                               f"checkpoint's network is a {what}")
-    departures = {k: v for k, v in network.init_args.items() if k in ("full_resolution", "upsample")}
+    departures = {k: v for k, v in network.init_args.items() if k in ("full_resolution", "upsample", "refine_radius")}
     if departures:  # the reference code builds the paper's head only: its load would fail on the head's shapes
         raise CheckpointError(f"{loaded.path}: the reference code builds the paper's network, and this one departs "
                               f"from it ({', '.join(f'{k}: {v}' for k, v in departures.items())}); export it with "

@@ -27,11 +27,10 @@ from ..config_checks import ConfigError, positive_int
 from ..estimators import DEFAULT_POSE_ESTIMATOR, DEFAULT_POSE_THRESHOLD_PX, POSE_ESTIMATORS, pose_estimator
 from ..evaluation import EvalConfig, evaluate, make_detector
 from ..evaluation.compare import per_pair
-from ..evaluation.detectors import LearnedDetector, add_detector_options, detector_option
+from ..evaluation.detectors import LearnedDetector, add_detector_options, add_subpixel_option, detector_option
 from ..evaluation.protocols import PROTOCOLS, resolve_protocol
 from ..evaluation.tables import differences_table, format_table, mean_overall
 from ..metrics.names import COMPARE
-from ..models.dkd import SUBPIXEL
 
 
 def detector_groups(items: list[str]) -> list[tuple[str | None, list[str]]]:
@@ -79,9 +78,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                              "poselib (LO-RANSAC with refinement; pip install poselib)")
     parser.add_argument("--estimator-threshold", type=float, default=DEFAULT_POSE_THRESHOLD_PX, metavar="PX",
                         help="its inlier threshold in pixels (default 1)")
-    parser.add_argument("--subpixel", choices=SUBPIXEL, default="soft-argmax",
-                        help="a checkpoint's sub-pixel refinement at test time: soft-argmax (DKD's, the paper's) or "
-                             "quadratic (the log score's parabola at each peak)")
+    add_subpixel_option(parser)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--overwrite", action="store_true", help="recompute cached predictions")
     parser.add_argument("--no-figures", action="store_true")

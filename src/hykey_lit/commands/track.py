@@ -24,9 +24,8 @@ from typing import Any
 from ..cli import command_entry
 from ..config_checks import positive_int
 from ..evaluation import make_detector
-from ..evaluation.detectors import add_detector_options, detector_option
+from ..evaluation.detectors import add_detector_options, add_subpixel_option, detector_option
 from ..evaluation.tracking import track_scene
-from ..models.dkd import SUBPIXEL
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -41,8 +40,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--top-k", type=positive_int, default=512, help="keypoints per frame")
     parser.add_argument("--fps", type=float, default=8.0, help="frames per second of tracks.gif")
     parser.add_argument("--no-video", action="store_true", help="skip tracks.gif")
-    parser.add_argument("--subpixel", choices=SUBPIXEL, default="soft-argmax",
-                        help="a checkpoint's sub-pixel refinement: soft-argmax (DKD's) or quadratic")
+    add_subpixel_option(parser)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--no-progress", dest="progress", action="store_false")
     args = parser.parse_args(argv)

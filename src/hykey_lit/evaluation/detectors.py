@@ -45,15 +45,18 @@ class LearnedDetector:
     descriptors."""
 
     def __init__(self, checkpoint: str | Path, top_k: int = 1024, device: str = "cpu",
-                 subpixel: str = "soft-argmax") -> None:
+                 subpixel: str = "auto") -> None:
         from ..detector import Detector
-        from ..models.dkd import SUBPIXEL
+        from ..models.base import KEYPOINT_REFINEMENTS
 
-        if subpixel not in SUBPIXEL:
-            raise ConfigError(f"--subpixel {subpixel!r}: one of {', '.join(SUBPIXEL)}")
+        if subpixel not in KEYPOINT_REFINEMENTS:
+            raise ConfigError(f"--subpixel {subpixel!r}: one of {', '.join(KEYPOINT_REFINEMENTS)}")
         self.detector = Detector(checkpoint, device=device, top_k=top_k)
-        self.subpixel = subpixel
         self.detector.network.subpixel = subpixel
+        try:  # resolved: "auto" is the network's own
+            self.subpixel = self.detector.network.keypoint_refinement()
+        except ValueError as err:
+            raise ConfigError(f"{checkpoint}: --{err}") from None
         self.network, self.path, self.layout = self.detector.network, self.detector.path, self.detector.layout
         # the normalisation the network was trained with (None: the file does not say, e.g. a released one)
         self.band_stats = self.detector.band_stats if self.detector.stats_from_checkpoint else None
@@ -158,10 +161,20 @@ def detector_option(checkpoint: str | None, detector: str | None, prog: str) -> 
     return detector
 
 
+def add_subpixel_option(parser: argparse.ArgumentParser) -> None:
+    """``--subpixel``, the one spelling of evaluate and track."""
+    from ..models.base import KEYPOINT_REFINEMENTS
+
+    parser.add_argument("--subpixel", choices=KEYPOINT_REFINEMENTS, default="auto",
+                        help="a checkpoint's sub-pixel placement of its keypoints at test time: auto (its learned "
+                             "refinement where it has one, else soft-argmax), soft-argmax (DKD's, the paper's), "
+                             "quadratic (the log score's parabola at each peak) or learned")
+
+
 def make_detector(spec: str, top_k: int = 1024, device: str = "cpu",
-                  subpixel: str = "soft-argmax") -> LearnedDetector | ClassicalDetector:
+                  subpixel: str = "auto") -> LearnedDetector | ClassicalDetector:
     """``sift``, ``orb`` (on the cube's pseudo-RGB), ``sift-rgb``, ``orb-rgb`` (registered RGB) or a checkpoint
-    (``subpixel``: its keypoints' refinement, ``models/dkd.py``)."""
+    (``subpixel``: its keypoints' placement, ``models/base.py``, ``KEYPOINT_REFINEMENTS``)."""
     name = spec.lower()
     if name in CLASSICAL:
         return ClassicalDetector(name.removesuffix("-rgb"), top_k, modality="rgb" if name.endswith("-rgb") else "hsi")

@@ -17,8 +17,13 @@ import torch
 from torch import Tensor, nn
 
 from .context import LossContext
-from .keypoints import training_keypoints
+from .keypoints import KeypointSet, training_keypoints
+from .refinement import epipolar_refinement_loss, planar_refinement_loss, refined_detections
 from .terms import LOSS_TERMS
+
+# the learned keypoint refinement's loss (``losses/refinement.py``): not one of HyKey's terms and without a weight,
+# since no gradient of it reaches the detector (its inputs are detached) and Adam's steps do not scale with it
+REFINE = "refine"
 
 
 def _split(outputs: dict[str, Any], sizes: list[int]) -> list[dict[str, Any]]:
@@ -76,10 +81,27 @@ class HyKeyObjective(nn.Module):
                 ctx.keypoints2 = training_keypoints(outputs[2], self.top_k, 0, radius, temperature)
                 ctx.K0, ctx.K2, ctx.R_02, ctx.t_02 = batch["K0"], batch["K2"], batch["R_02"], batch["t_02"]
             weights = {**self.weights, "epi": epi_weight if use_epi else 0.0}
-            return {name: term(ctx) for name, term in self.terms.items()
-                    if weights[name] > 0 and (terms is None or name in terms)}
+            losses = {name: term(ctx) for name, term in self.terms.items()
+                      if weights[name] > 0 and (terms is None or name in terms)}
+            if getattr(network, "refinement", None) is not None and (terms is None or REFINE in terms):
+                losses[REFINE] = self.refinement_loss(network, batch, outputs, ctx, kps0, kps1, use_epi)
+            return losses
+
+    @staticmethod
+    def refinement_loss(network: nn.Module, batch: dict[str, Any], outputs: list[dict[str, Any]], ctx: LossContext,
+                        kps0: KeypointSet, kps1: KeypointSet,
+                        use_epi: bool) -> Tensor:
+        """The learned refinement's loss on this batch's detections (planar pair; real pair once I2 is seen)."""
+        refined0 = refined_detections(network.refine, outputs[0], kps0)
+        loss = planar_refinement_loss(ctx, refined0, refined_detections(network.refine, outputs[1], kps1))
+        if use_epi:
+            assert ctx.epi_keypoints0 is not None and ctx.keypoints2 is not None
+            rows = batch["index2"].to(refined0.device)
+            refined2 = refined_detections(network.refine, outputs[2], ctx.keypoints2)
+            loss = loss + epipolar_refinement_loss(ctx, refined0[rows], refined2)
+        return loss
 
     def total(self, losses: Mapping[str, Tensor], epi_weight: float) -> Tensor | float:
-        """The weighted sum (the epipolar term at this step's weight)."""
-        weights = {**self.weights, "epi": epi_weight}
+        """The weighted sum (the epipolar term at this step's weight; the refinement's loss unweighted)."""
+        weights = {**self.weights, "epi": epi_weight, REFINE: 1.0}
         return sum(weights[name] * value for name, value in losses.items())

@@ -3,12 +3,17 @@ unit descriptors, the validity mask), and DKD detection. HyKeyNet and the 2D bas
 
 from __future__ import annotations
 
+import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ..features import Features
 from .dkd import detect_keypoints, sample_descriptors
 from .masking import CUBE_BANDS, intensity_mask
+
+# ``subpixel``: "auto" (the network's own), DKD's soft-argmax (the paper's), the log score's parabola at each peak
+# (``dkd.quadratic_offsets``), or the network's learned refinement (``models/refinement.py``)
+KEYPOINT_REFINEMENTS = ("auto", "soft-argmax", "quadratic", "learned")
 
 
 class DenseKeypointNet(nn.Module):
@@ -23,9 +28,34 @@ class DenseKeypointNet(nn.Module):
     mask_min: float
     mask_max: float
     pad_multiple = 1
-    # the detection's sub-pixel refinement (``dkd.SUBPIXEL``): a test-time choice (``evaluate --subpixel``), not a
-    # weight or a constructor argument, so every checkpoint loads under either
-    subpixel = "soft-argmax"
+    # the detection's sub-pixel refinement (``KEYPOINT_REFINEMENTS``): a test-time choice (``evaluate --subpixel``),
+    # not a weight or a constructor argument, so every checkpoint loads under each; "auto": the network's learned
+    # refinement where it has one, else DKD's soft-argmax
+    subpixel = "auto"
+
+    @property
+    def refinement(self) -> nn.Module | None:
+        """The learned keypoint refinement (``models/refinement.py``), or None."""
+        return self._modules.get("refinement")
+
+    def keypoint_refinement(self) -> str:
+        """How ``extract`` places its keypoints: ``subpixel`` with "auto" resolved."""
+        mode = self.subpixel
+        if mode not in KEYPOINT_REFINEMENTS:
+            raise ValueError(f"subpixel must be one of {KEYPOINT_REFINEMENTS}, got {mode!r}")
+        if mode == "auto":
+            return "learned" if self.refinement is not None else "soft-argmax"
+        if mode == "learned" and self.refinement is None:
+            raise ValueError(f"subpixel 'learned': this {type(self).__name__} has no learned refinement "
+                             "(refine_radius 0); use soft-argmax or quadratic")
+        return mode
+
+    def refine(self, outputs: dict[str, Tensor], keypoints: Tensor) -> Tensor:
+        """(B, K, 2) keypoints moved by the learned refinement, which reads the input view and the scores."""
+        assert self.refinement is not None
+        maps = torch.cat([outputs["input"].to(outputs["scores"].dtype), outputs["scores"]], dim=1)
+        return keypoints + self.refinement(maps, keypoints)
+
     def set_input_view(self, view: nn.Module) -> None:
         """``model.input`` other than hsi: ``view`` maps the 16-band cube to the network's ``bands`` input
         channels (a submodule, ``input_view``: its buffers are saved with the weights)."""
@@ -87,8 +117,11 @@ class DenseKeypointNet(nn.Module):
 
     def extract(self, outputs: dict[str, Tensor], top_k: int | None = None) -> list[Features]:
         """``detect`` on already computed dense outputs."""
+        mode = self.keypoint_refinement()
         found = detect_keypoints(outputs["scores"], top_k or self.top_k, self.radius, self.temperature,
-                                 subpixel=self.subpixel)
+                                 subpixel="quadratic" if mode == "quadratic" else "soft-argmax")
+        if mode == "learned":  # the scores stay the peaks' (what ranked them)
+            found.keypoints = self.refine(outputs, found.keypoints)
         descriptors = sample_descriptors(outputs["descriptors"], found.keypoints)
         size = (int(outputs["scores"].shape[-2]), int(outputs["scores"].shape[-1]))
         per_image = []

@@ -12,6 +12,7 @@ from torch import Tensor, nn
 from .base import DenseKeypointNet
 from .kernels import SparseDescriptors, cpu_forward
 from .masking import MASK_MAX_MEAN, MASK_MIN_MEAN
+from .refinement import KeypointRefinement
 from .registry import register_network
 
 Implementation = Literal["auto", "plain", "cpu"]
@@ -73,6 +74,10 @@ class HyKeyNet(DenseKeypointNet):
         full_resolution: also give the head the first stage's map before its max-pool (c1 channels at full
             resolution, spectrally averaged): the paper's head sees the image at half resolution at best, which
             bounds where its score peaks can sit (docs/decisions.md, "A full-resolution path in the head").
+        refine_radius: a learned sub-pixel refinement of the detected keypoints (``models/refinement.py``, after
+            Kim et al., ECCV 2024) that moves each keypoint by up to this many px per axis; 0 (the paper's): none.
+            It reads the input and the score map around each keypoint and is trained by its own loss
+            (``losses/refinement.py``) on detached inputs: the detector trains as it would without it.
         implementation: ``"auto"`` (default): the hand-written CPU kernels (``hykey_lit.cpu_backend``) for CPU
             tensors, these layers as written (cuDNN, ``torch.compile``) on any other device; ``"plain"``: always
             these layers; ``"cpu"``: always the CPU kernels. Same parameters and outputs (to float rounding), so a
@@ -95,6 +100,7 @@ class HyKeyNet(DenseKeypointNet):
         implementation: Implementation = "auto",
         upsample: Upsample = "align-corners",
         full_resolution: bool = False,
+        refine_radius: int = 0,
     ) -> None:
         super().__init__()
         if bands < 1:
@@ -103,6 +109,9 @@ class HyKeyNet(DenseKeypointNet):
             raise ValueError(f"channels must be three positive widths, got {channels}")
         if upsample not in UPSAMPLE:
             raise ValueError(f"upsample must be one of {UPSAMPLE}, got {upsample!r}")
+        if isinstance(refine_radius, bool) or not isinstance(refine_radius, int) or refine_radius < 0:
+            raise ValueError(f"refine_radius must be a whole number of px >= 0 (0: no refinement), got "
+                             f"{refine_radius!r}")
         # the constructor arguments, so that a checkpoint can rebuild the network (``hykey_lit.training``)
         self.init_args = {"bands": bands, "channels": list(channels), "dim": dim, "units_per_stage": units_per_stage,
                           "radius": radius, "temperature": temperature, "top_k": top_k, "mask_min": mask_min,
@@ -111,6 +120,8 @@ class HyKeyNet(DenseKeypointNet):
             self.init_args["upsample"] = upsample
         if full_resolution:
             self.init_args["full_resolution"] = True
+        if refine_radius:
+            self.init_args["refine_radius"] = refine_radius
         self.upsample, self.full_resolution = upsample, bool(full_resolution)
         self.bands, self.dim = bands, dim
         self.radius, self.temperature, self.top_k = radius, temperature, top_k
@@ -123,6 +134,9 @@ class HyKeyNet(DenseKeypointNet):
         self.head_bn = nn.BatchNorm2d(dim)
         self.out_conv = nn.Conv2d(dim, dim + 1, kernel_size=3, padding=1)
         self.reset_parameters()
+        if refine_radius:
+            # seeded from the global seed without drawing from it (``KeypointRefinement``)
+            self.refinement = KeypointRefinement(bands + 1, refine_radius, seed=torch.initial_seed() % 2**63)
 
     @property
     def implementation(self) -> Implementation:
@@ -140,8 +154,11 @@ class HyKeyNet(DenseKeypointNet):
 
     def reset_parameters(self) -> None:
         """Kaiming-normal (fan_out, ReLU) convolutions, zero biases, BN weight 1 / bias 0 (docs/protocol.md,
-        Network)."""
+        Network). The refinement keeps its own initialisation."""
+        own = set(self.refinement.modules()) if self.refinement is not None else set()
         for module in self.modules():
+            if module in own:
+                continue
             if isinstance(module, (nn.Conv2d, nn.Conv3d)):
                 nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
                 nn.init.zeros_(module.bias)
@@ -185,10 +202,14 @@ class HyKeyNet(DenseKeypointNet):
             ``valid`` (B, 1, H, W) bool is False.
         """
         kernels = cpu_forward()
-        if not self.uses_cpu_kernels(x) or kernels is None:
-            if self.implementation == "cpu" and kernels is None:
-                raise RuntimeError('HyKeyNet(implementation="cpu") needs the CPU kernels: import hykey_lit.cpu_backend')
-            return super().forward(x)
+        if self.implementation == "cpu" and kernels is None:
+            raise RuntimeError('HyKeyNet(implementation="cpu") needs the CPU kernels: import hykey_lit.cpu_backend')
         self._check_input(x)
         padded, valid = self.pad_and_mask(x)
-        return kernels(self, padded, valid, sparse_descriptors)
+        if self.uses_cpu_kernels(x) and kernels is not None:
+            outputs = kernels(self, padded, valid, sparse_descriptors)
+        else:
+            outputs = self.finish(*self.dense(padded), valid)
+        if self.refinement is not None:  # what the refinement reads beside the scores
+            outputs["input"] = padded[..., : valid.shape[-2], : valid.shape[-1]]
+        return outputs

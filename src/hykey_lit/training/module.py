@@ -191,6 +191,20 @@ class HyKeyLitModule(L.LightningModule):
     def on_after_backward(self) -> None:
         self.nonfinite.after_backward(self)
 
+    def configure_gradient_clipping(self, optimizer: torch.optim.Optimizer, gradient_clip_val: float | None = None,
+                                    gradient_clip_algorithm: str | None = None) -> None:
+        """As Lightning clips, but a learned keypoint refinement apart from the detector: a norm over both would
+        let the refinement's gradients shrink the detector's steps, which then would not train as without it."""
+        refinement = getattr(self.network, "refinement", None)
+        if refinement is None or not gradient_clip_val:
+            self.clip_gradients(optimizer, gradient_clip_val, gradient_clip_algorithm)
+            return
+        own = {id(p) for p in refinement.parameters()}
+        params = [p for group in optimizer.param_groups for p in group["params"]]
+        clip = torch.nn.utils.clip_grad_value_ if gradient_clip_algorithm == "value" else torch.nn.utils.clip_grad_norm_
+        for part in ([p for p in params if id(p) not in own], [p for p in params if id(p) in own]):
+            clip(part, gradient_clip_val)
+
     # -- validation and test -----------------------------------------------------------------------------
     def _evaluate_batch(self, batch: dict[str, Any], planar: PlanarMetrics, pose: PoseMetrics,
                         rows: list[dict[str, Any]] | None = None) -> None:
