@@ -431,3 +431,24 @@ def test_training_figures_draw_the_planar_and_the_real_pair(batch: dict) -> None
     assert set(figures) == {"matches_planar", "scores", "matches_real"}
     for image in figures.values():
         assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3 and image.shape[0] > 10
+
+
+@pytest.mark.slow
+def test_last_ckpt_is_the_final_state_when_the_last_epoch_is_not_among_the_best(tiny_data: dict,
+                                                                                 tmp_path: Path) -> None:
+    """A score that falls every epoch, one checkpoint kept: Lightning alone would leave last.ckpt at epoch 0."""
+    from lightning.pytorch import Callback
+
+    from hykey_lit.fit import run_fit
+
+    class FallingScore(Callback):  # runs before the checkpoint callback, which Lightning puts last
+        def on_validation_end(self, trainer, module) -> None:  # noqa: ANN001
+            trainer.callback_metrics["val/score"] = torch.tensor(1.0 - 0.1 * trainer.current_epoch)
+
+    run_fit(_fit_args(tiny_data, tmp_path, "--test", "false", "--trainer.max_epochs", "3",
+                      "--checkpoint.save_top_k", "1"), callbacks=[FallingScore()], announce=False)
+    folder = tmp_path / "tiny" / "checkpoints"
+    assert sorted(p.name for p in folder.iterdir()) == ["epoch000-score1.0000.ckpt", "last.ckpt"]
+    last = torch.load(folder / "last.ckpt", weights_only=False)
+    best = torch.load(folder / "epoch000-score1.0000.ckpt", weights_only=False)
+    assert last["epoch"] == 2 and last["global_step"] == 3 * best["global_step"]

@@ -12,6 +12,7 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
+from lightning.pytorch.callbacks import ModelCheckpoint
 
 
 class ExactResume(L.Callback):
@@ -106,6 +107,28 @@ class TrainingFigures(L.Callback):
         for logger in loggers:
             for key, image in images.items():
                 logger.log_image(key=f"train/{key}", images=[image], step=trainer.global_step)
+
+
+class EveryEpochLast(ModelCheckpoint):
+    """``ModelCheckpoint`` whose ``last.ckpt`` is the state after every validation. Lightning 2.6 writes it only
+    when a top-k checkpoint was written at the same step: a run whose last epoch is not among the best left a
+    last.ckpt of an earlier epoch (measured: a 7-epoch demo fit's last.ckpt at step 240 of 280), so that
+    ``--ckpt_path last`` repeated epochs. Lightning has no option for it; its own saving method is reused."""
+
+    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        super().on_train_epoch_end(trainer, pl_module)
+        if self._should_save_on_train_epoch_end(trainer):  # validation every epoch: Lightning saves here
+            self._save_last_if_not_saved(trainer)
+
+    def on_validation_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        super().on_validation_end(trainer, pl_module)
+        if not self._should_save_on_train_epoch_end(trainer):
+            self._save_last_if_not_saved(trainer)
+
+    def _save_last_if_not_saved(self, trainer: L.Trainer) -> None:
+        # skipped where a checkpoint of this step was written already (Lightning's own test)
+        if self.save_last and not self._should_skip_saving_checkpoint(trainer):
+            self._save_last_checkpoint(trainer, self._monitor_candidates(trainer))
 
 
 def default_callbacks() -> list[L.Callback]:

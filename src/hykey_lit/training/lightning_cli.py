@@ -9,7 +9,7 @@ from typing import Any
 import torch
 from lightning.pytorch import Trainer
 from lightning.pytorch.accelerators import CPUAccelerator
-from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, ModelCheckpoint
+from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor
 from lightning.pytorch.cli import LightningCLI
 from lightning.pytorch.loggers import CSVLogger, WandbLogger
 from lightning.pytorch.plugins.io import CheckpointIO
@@ -18,7 +18,7 @@ from ..atomic import AtomicCheckpointIO
 from ..cpu_backend.cpu_memory import keep_freed_memory
 from ..models.spectral_input import needs_camera_frames
 from ..progress import to_terminal
-from .callbacks import default_callbacks
+from .callbacks import EveryEpochLast, default_callbacks
 from .log_progress import LogLines
 from .loggers import wandb_mode
 from .profiles import apply_profile
@@ -111,10 +111,10 @@ class HyKeyCLI(LightningCLI):
         callbacks: list[Any] = [
             *self.extra_callbacks,
             *default_callbacks(),  # exact resume, band stats in checkpoints, the test's per-pair table
-            ModelCheckpoint(dirpath=str(run_dir / "checkpoints"), monitor="val/score", mode="max",
-                            save_top_k=cfg["checkpoint"]["save_top_k"], save_last=True,
-                            filename="epoch{epoch:03d}-score{val/score:.4f}", auto_insert_metric_name=False,
-                            enable_version_counter=False),  # one last.ckpt per run folder: --ckpt_path last
+            EveryEpochLast(dirpath=str(run_dir / "checkpoints"), monitor="val/score", mode="max",
+                          save_top_k=cfg["checkpoint"]["save_top_k"], save_last=True,
+                          filename="epoch{epoch:03d}-score{val/score:.4f}", auto_insert_metric_name=False,
+                          enable_version_counter=False),  # one last.ckpt per run folder: --ckpt_path last
             LearningRateMonitor(logging_interval="step"),
         ]
         if trainer_bar_wanted(self._get(self.config_init, "trainer", default={})) and not to_terminal():
