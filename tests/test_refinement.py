@@ -169,8 +169,8 @@ def batch(tiny_data: dict) -> dict:
 
 @pytest.mark.slow
 def test_the_detector_trains_bit_for_bit_as_without_it(tiny_data: dict, tmp_path: Path) -> None:
-    """The tiny fit (gradient clipping on) with and without the refinement: the same detector weights, and the
-    refinement moved from its start."""
+    """The tiny fit (gradient clipping on) with and without the refinement (and its jitter): the same detector
+    weights, and the refinement moved from its start."""
     from hykey_lit.fit import main as fit_main
 
     def fit(name: str, *extra: str) -> dict:
@@ -180,7 +180,8 @@ def test_the_detector_trains_bit_for_bit_as_without_it(tiny_data: dict, tmp_path
         return torch.load(tmp_path / name / "checkpoints" / "last.ckpt", weights_only=False)["state_dict"]
 
     plain = fit("plain")
-    refined = fit("refined", "--model.network.init_args.refine_radius", "2")
+    # the jitter's draws come from a generator of its own: the detector's random points stay as they were
+    refined = fit("refined", "--model.network.init_args.refine_radius", "2", "--model.refine_jitter_px", "0.5")
     assert {k for k in refined if not k.startswith("network.refinement.")} == set(plain)
     for key, value in plain.items():
         assert torch.equal(value, refined[key]), key
@@ -241,3 +242,19 @@ def test_a_checkpoint_keeps_it_and_evaluate_resolves_auto(tmp_path: Path) -> Non
         make_detector(str(plain), 40, subpixel="learned")
     with pytest.raises(CheckpointError, match="refine_radius: 2"):
         export_main([str(refined), "--to", "reference", str(tmp_path / "out.ckpt")])
+
+
+def test_the_jitter_moves_each_start_within_its_bound_from_its_own_generator() -> None:
+    from hykey_lit.losses.refinement import refined_detections
+
+    points = torch.rand(2, 50, 2) * 30 + 5
+    kps = _keypoints(points)
+    outputs = {"input": torch.rand(2, 3, 40, 40), "scores": torch.rand(2, 1, 40, 40)}
+    state = torch.get_rng_state()
+    starts = [refined_detections(lambda maps, p: p, outputs, kps, 0.5, torch.Generator().manual_seed(7))
+              for _ in range(2)]
+    assert torch.equal(torch.get_rng_state(), state)  # the global state untouched
+    assert torch.equal(starts[0], starts[1])  # the same seed, the same draws
+    moved = (starts[0] - points).abs()
+    assert moved.max() <= 0.5 and moved.max() > 0.4 and moved.mean() > 0.2
+    assert torch.equal(refined_detections(lambda maps, p: p, outputs, kps), points)

@@ -100,7 +100,8 @@ def test_shipped_schedule_and_search_files_load() -> None:
     heads = load_spec(REPO / "ablations" / "head_resolution.yaml")
     networks = {c.name: trial_config(heads, None, c.overrides)["model"]["network"]["init_args"]
                 for c in heads.cells if c.replicate == 0}
-    assert [n.get("full_resolution") for n in networks.values()] == [False, False, True, True]  # the demo's default
+    assert [n.get("full_resolution") for n in networks.values()] == [False, False, True, True, True]  # the demo's
+    assert [n.get("refine_radius") for n in networks.values()] == [0, 0, 0, 0, 2]  # the demo's default refines
     assert trial_config(heads, None, heads.cell("full-res-rp3").overrides)["model"]["weights"]["desc"] == 2.02
     assert networks["pixel-centres"]["upsample"] == "pixel-centres" and heads.compare_to == "paper-head"
     assert [m.higher_is_better for m in heads.report_metrics][-1] is False  # Loc@3 px ranks its lowest first

@@ -20,6 +20,7 @@ model:
       channels: [16, 32, 64]
       dim: 32
       full_resolution: true   # the head also sees stage 1 before its pool (docs/decisions.md, "A full-resolution path")
+      refine_radius: 2        # a learned keypoint refinement after DKD (docs/decisions.md, "refines its keypoints")
   weights: {pk: 0.5, rp: 1.0, rel: 1.0, desc: 2.02, epi: 0.0895}
   epi_warmup_epochs: 5
   top_k: 300

@@ -50,22 +50,26 @@ class HyKeyObjective(nn.Module):
     """The five terms (``terms.LOSS_TERMS``) with their weights; a weight of 0 switches a term off and it is not
     computed. The epipolar weight of a step comes from the caller (the warm-up schedule)."""
 
-    def __init__(self, weights: Mapping[str, float], top_k: int, random_points: bool, gt_threshold: float) -> None:
+    def __init__(self, weights: Mapping[str, float], top_k: int, random_points: bool, gt_threshold: float,
+                 refine_jitter_px: float = 0.0) -> None:
         super().__init__()
         self.weights = dict(weights)
         self.top_k, self.random_points, self.gt_threshold = top_k, random_points, gt_threshold
+        self.refine_jitter_px = refine_jitter_px
         self.terms = nn.ModuleDict({name: cls() for name, cls in LOSS_TERMS.items()})
 
-    def losses(self, network: nn.Module, batch: dict[str, Any], epi_weight: float) -> dict[str, Tensor]:
-        """Every active term's value; one forward pass covers I0, I1 and (when the epipolar term is on) I2."""
+    def losses(self, network: nn.Module, batch: dict[str, Any], epi_weight: float, step: int = 0
+               ) -> dict[str, Tensor]:
+        """Every active term's value; one forward pass covers I0, I1 and (when the epipolar term is on) I2
+        (``step``: the training step, which seeds the refinement's jitter)."""
         views = [batch["image0"], batch["image1"]] + ([batch["image2"]] if uses_epipolar(batch, epi_weight) else [])
         # the losses read descriptors at the keypoints only: networks that can skip the dense map do
         sparse = {"sparse_descriptors": True} if accepts_sparse_descriptors(network) else {}
         outputs = _split(network(torch.cat(views), **sparse), [v.shape[0] for v in views])
-        return self.from_outputs(network, batch, outputs, epi_weight)
+        return self.from_outputs(network, batch, outputs, epi_weight, step=step)
 
     def from_outputs(self, network: nn.Module, batch: dict[str, Any], outputs: list[dict[str, Any]],
-                     epi_weight: float, terms: Collection[str] | None = None) -> dict[str, Tensor]:
+                     epi_weight: float, terms: Collection[str] | None = None, step: int = 0) -> dict[str, Tensor]:
         """The active terms (or those of ``terms`` among them) from the network outputs of I0, I1 (and I2), in
         float32 with autocast off (the precision policy above)."""
         with torch.autocast(batch["image0"].device.type, enabled=False):
@@ -84,20 +88,27 @@ class HyKeyObjective(nn.Module):
             losses = {name: term(ctx) for name, term in self.terms.items()
                       if weights[name] > 0 and (terms is None or name in terms)}
             if getattr(network, "refinement", None) is not None and (terms is None or REFINE in terms):
-                losses[REFINE] = self.refinement_loss(network, batch, outputs, ctx, kps0, kps1, use_epi)
+                losses[REFINE] = self.refinement_loss(network, batch, outputs, ctx, kps0, kps1, use_epi, step)
             return losses
 
-    @staticmethod
-    def refinement_loss(network: nn.Module, batch: dict[str, Any], outputs: list[dict[str, Any]], ctx: LossContext,
-                        kps0: KeypointSet, kps1: KeypointSet,
-                        use_epi: bool) -> Tensor:
-        """The learned refinement's loss on this batch's detections (planar pair; real pair once I2 is seen)."""
-        refined0 = refined_detections(network.refine, outputs[0], kps0)
-        loss = planar_refinement_loss(ctx, refined0, refined_detections(network.refine, outputs[1], kps1))
+    def refinement_loss(self, network: nn.Module, batch: dict[str, Any], outputs: list[dict[str, Any]],
+                        ctx: LossContext, kps0: KeypointSet, kps1: KeypointSet, use_epi: bool, step: int) -> Tensor:
+        """The learned refinement's loss on this batch's detections (planar pair; real pair once I2 is seen),
+        each start moved by a uniform jitter of up to ``refine_jitter_px`` per axis: from a generator of its own,
+        seeded by the global seed and the step, so that the detector's random draws (and a resumed run's) stay
+        as they were."""
+        generator = torch.Generator().manual_seed(torch.initial_seed() % 2**62 + step)
+        jitter = self.refine_jitter_px
+
+        def refined(i: int, kps: KeypointSet) -> Tensor:
+            return refined_detections(network.refine, outputs[i], kps, jitter, generator)
+
+        refined0 = refined(0, kps0)
+        loss = planar_refinement_loss(ctx, refined0, refined(1, kps1))
         if use_epi:
             assert ctx.epi_keypoints0 is not None and ctx.keypoints2 is not None
             rows = batch["index2"].to(refined0.device)
-            refined2 = refined_detections(network.refine, outputs[2], ctx.keypoints2)
+            refined2 = refined(2, ctx.keypoints2)
             loss = loss + epipolar_refinement_loss(ctx, refined0[rows], refined2)
         return loss
 

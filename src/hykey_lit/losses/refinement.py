@@ -35,11 +35,18 @@ def detected_block(kps: KeypointSet) -> int:
     return int(kps.detected[0].sum()) if kps.detected.numel() else 0
 
 
-def refined_detections(refine: Refine, outputs: dict[str, Tensor], kps: KeypointSet) -> Tensor:
-    """(B, k, 2) the refined detections, from detached maps and positions: the gradient reaches the refinement only."""
+def refined_detections(refine: Refine, outputs: dict[str, Tensor], kps: KeypointSet, jitter_px: float = 0.0,
+                       generator: torch.Generator | None = None) -> Tensor:
+    """(B, k, 2) the refined detections, from detached maps and positions: the gradient reaches the refinement only.
+    ``jitter_px``: each start first moved by a uniform offset of up to that per axis (drawn from ``generator``), so
+    that the refinement learns where a point belongs from anywhere near it, not only from where DKD put it."""
     k = detected_block(kps)
     maps = {"input": outputs["input"].detach(), "scores": outputs["scores"].detach()}
-    return refine(maps, kps.points[:, :k].detach())
+    start = kps.points[:, :k].detach()
+    if jitter_px > 0:
+        noise = torch.rand(start.shape, generator=generator, dtype=torch.float64).to(start)
+        start = start + (2 * noise - 1) * jitter_px
+    return refine(maps, start)
 
 
 def planar_refinement_loss(ctx: LossContext, refined0: Tensor, refined1: Tensor, max_px: float = 3.0) -> Tensor:

@@ -78,6 +78,7 @@ class HyKeyNet(DenseKeypointNet):
             Kim et al., ECCV 2024) that moves each keypoint by up to this many px per axis; 0 (the paper's): none.
             It reads the input and the score map around each keypoint and is trained by its own loss
             (``losses/refinement.py``) on detached inputs: the detector trains as it would without it.
+        refine_width: the channels of the refinement's hidden layers.
         implementation: ``"auto"`` (default): the hand-written CPU kernels (``hykey_lit.cpu_backend``) for CPU
             tensors, these layers as written (cuDNN, ``torch.compile``) on any other device; ``"plain"``: always
             these layers; ``"cpu"``: always the CPU kernels. Same parameters and outputs (to float rounding), so a
@@ -101,6 +102,7 @@ class HyKeyNet(DenseKeypointNet):
         upsample: Upsample = "align-corners",
         full_resolution: bool = False,
         refine_radius: int = 0,
+        refine_width: int = 16,
     ) -> None:
         super().__init__()
         if bands < 1:
@@ -122,6 +124,8 @@ class HyKeyNet(DenseKeypointNet):
             self.init_args["full_resolution"] = True
         if refine_radius:
             self.init_args["refine_radius"] = refine_radius
+            if refine_width != 16:
+                self.init_args["refine_width"] = refine_width
         self.upsample, self.full_resolution = upsample, bool(full_resolution)
         self.bands, self.dim = bands, dim
         self.radius, self.temperature, self.top_k = radius, temperature, top_k
@@ -136,7 +140,8 @@ class HyKeyNet(DenseKeypointNet):
         self.reset_parameters()
         if refine_radius:
             # seeded from the global seed without drawing from it (``KeypointRefinement``)
-            self.refinement = KeypointRefinement(bands + 1, refine_radius, seed=torch.initial_seed() % 2**63)
+            self.refinement = KeypointRefinement(bands + 1, refine_radius, refine_width,
+                                                 seed=torch.initial_seed() % 2**63)
 
     @property
     def implementation(self) -> Implementation:

@@ -53,6 +53,9 @@ class HyKeyLitModule(L.LightningModule):
             with that many input bands, the validity mask stays the cube's.
         pose_estimator, pose_threshold_px: the relative pose's robust estimator in validation and test
             (``hykey_lit.estimators``: ``opencv``, the reference's USAC-MAGSAC, or ``poselib``) and its threshold.
+        refine_jitter_px: with a network's learned keypoint refinement (``HyKeyNet(refine_radius=...)``), move
+            each training start by a uniform offset of up to this many px per axis before refining it
+            (``losses/refinement.py``); 0: from DKD's positions as they are.
 
     Precision: the losses run in float32 under bf16 autocast (``losses/objective.py``).
     """
@@ -77,6 +80,7 @@ class HyKeyLitModule(L.LightningModule):
         input: str = "hsi",
         pose_estimator: str = DEFAULT_POSE_ESTIMATOR,
         pose_threshold_px: float = DEFAULT_POSE_THRESHOLD_PX,
+        refine_jitter_px: float = 0.0,
     ) -> None:
         super().__init__()
         self.network = network if network is not None else HyKeyNet()
@@ -109,7 +113,8 @@ class HyKeyLitModule(L.LightningModule):
                            ("image_log_every_n_steps", image_log_every_n_steps)):
             checks.non_negative(f"model.{key}", value)
         self.schedule = EpipolarSchedule(self.weights["epi"], epi_warmup_epochs, epi_ramp_epochs)
-        self.objective = HyKeyObjective(self.weights, top_k, random_points, gt_threshold)
+        checks.non_negative("model.refine_jitter_px", refine_jitter_px)
+        self.objective = HyKeyObjective(self.weights, top_k, random_points, gt_threshold, refine_jitter_px)
         self.estimator = make_pose_estimator(pose_estimator, pose_threshold_px, key="model.pose_estimator")
         self.save_hyperparameters(ignore=["network"])
         self.hparams["network_spec"] = network_spec(self.network)
@@ -164,7 +169,7 @@ class HyKeyLitModule(L.LightningModule):
 
     def compute_losses(self, batch: dict[str, Any], epi_weight: float) -> dict[str, Tensor]:
         """Every active term's value; one forward pass covers I0, I1 and (when the epipolar term is on) I2."""
-        return self.objective.losses(self.network, batch, epi_weight)
+        return self.objective.losses(self.network, batch, epi_weight, step=self.global_step)
 
     def losses_from_outputs(self, batch: dict[str, Any], outputs: list[dict[str, Any]], epi_weight: float,
                             terms: Collection[str] | None = None) -> dict[str, Tensor]:
