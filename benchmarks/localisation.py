@@ -1,5 +1,6 @@
 """Where a checkpoint's localisation goes: its planar metrics on the same test pairs under DKD settings at test time
-(soft-argmax temperature, sub-pixel refinement), one row each, beside SIFT.
+(soft-argmax temperature, sub-pixel refinement: the quadratic vertex, and the network's learned refinement where it
+has one), one row each, beside SIFT.
 
     python benchmarks/localisation.py --checkpoint runs/demo/checkpoints --data DIR [--max-frames 120]
         [--temperatures 0.02 0.05 0.1 0.2] [--top-k 300] [--out runs/localisation]
@@ -46,6 +47,8 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     cases = [(f"soft-argmax T={t:g}", t, "soft-argmax") for t in args.temperatures]
     cases.append(("quadratic (T=0.1 dispersity)", 0.1, "quadratic"))
+    if LearnedDetector(args.checkpoint, args.top_k).subpixel == "learned":  # a network with a learned refinement
+        cases.append(("learned refinement (T=0.1)", 0.1, "learned"))
     for name, temperature, subpixel in cases:
         detector = LearnedDetector(args.checkpoint, args.top_k, subpixel=subpixel)
         detector.network.temperature = temperature
