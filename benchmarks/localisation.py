@@ -47,8 +47,8 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     cases = [(f"soft-argmax T={t:g}", t, "soft-argmax") for t in args.temperatures]
     cases.append(("quadratic (T=0.1 dispersity)", 0.1, "quadratic"))
-    if LearnedDetector(args.checkpoint, args.top_k).subpixel == "learned":  # a network with a learned refinement
-        cases.append(("learned refinement (T=0.1)", 0.1, "learned"))
+    if LearnedDetector(args.checkpoint, args.top_k).subpixel == "quadratic-learned":  # it has a learned refinement
+        cases += [("learned refinement (T=0.1)", 0.1, "learned"), ("quadratic, then learned", 0.1, "quadratic-learned")]
     for name, temperature, subpixel in cases:
         detector = LearnedDetector(args.checkpoint, args.top_k, subpixel=subpixel)
         detector.network.temperature = temperature

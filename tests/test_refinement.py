@@ -48,16 +48,22 @@ def test_off_or_untrained_it_gives_the_detectors_keypoints_bit_for_bit() -> None
     x = torch.rand(2, 16, 48, 64)
     with torch.no_grad():
         want = paper.detect(x, 40)
-        assert net.keypoint_refinement() == "learned"
+        paper.subpixel = "quadratic"
+        want_quadratic = paper.detect(x, 40)
+        assert net.keypoint_refinement() == "quadratic-learned"  # "auto" for a network with a refinement
         untrained = net.detect(x, 40)  # its last layer starts at zero: a uniform heat map, offset 0
+        net.subpixel = "learned"
+        untrained_from_soft_argmax = net.detect(x, 40)
         torch.nn.init.normal_(net.refinement.layers[-1].weight, std=0.5)
+        net.subpixel = "auto"
         trained = net.detect(x, 40)
         net.subpixel = "soft-argmax"
         off = net.detect(x, 40)
-    for a, b, c, d in zip(want, untrained, trained, off):
+    for a, q, b, b_soft, c, d in zip(want, want_quadratic, untrained, untrained_from_soft_argmax, trained, off):
         assert torch.equal(a.keypoints, d.keypoints) and torch.equal(a.descriptors, d.descriptors)
-        assert torch.allclose(a.keypoints, b.keypoints, atol=1e-5)
-        moved = (c.keypoints - a.keypoints).abs()
+        assert torch.allclose(q.keypoints, b.keypoints, atol=1e-5)
+        assert torch.allclose(a.keypoints, b_soft.keypoints, atol=1e-5)
+        moved = (c.keypoints - q.keypoints).abs()
         assert 0 < moved.max() <= 2.0 + 1e-5  # within its radius
     paper.subpixel = "learned"
     with pytest.raises(ValueError, match="has no learned refinement"):
@@ -230,16 +236,17 @@ def test_a_checkpoint_keeps_it_and_evaluate_resolves_auto(tmp_path: Path) -> Non
     torch.nn.init.normal_(net.refinement.layers[-1].weight, std=0.5)
     refined, plain = save(net, "refined.ckpt"), save(HyKeyNet(channels=(4, 8, 8), dim=8), "plain.ckpt")
     auto, off = make_detector(str(refined), 40), make_detector(str(refined), 40, subpixel="soft-argmax")
-    assert auto.subpixel == "learned" and off.subpixel == "soft-argmax"
-    assert auto.identity()["subpixel"] == "learned" and "subpixel" not in off.identity()
+    assert auto.subpixel == "quadratic-learned" and off.subpixel == "soft-argmax"
+    assert auto.identity()["subpixel"] == "quadratic-learned" and "subpixel" not in off.identity()
     cube = torch.rand(16, 40, 56) * 0.8 + 0.1
     with torch.no_grad():
         want = net.eval().detect(cube[None], 40)[0].keypoints.double().numpy()
     np.testing.assert_allclose(auto.detect([cube])[0].keypoints, want, atol=1e-5)
     assert np.abs(off.detect([cube])[0].keypoints - want).max() > 0.01
     assert make_detector(str(plain), 40).subpixel == "soft-argmax"
-    with pytest.raises(ConfigError, match=r"plain.ckpt: --subpixel 'learned': this HyKeyNet has no learned"):
-        make_detector(str(plain), 40, subpixel="learned")
+    for mode in ("learned", "quadratic-learned"):
+        with pytest.raises(ConfigError, match=rf"plain.ckpt: --subpixel '{mode}': this HyKeyNet has no learned"):
+            make_detector(str(plain), 40, subpixel=mode)
     with pytest.raises(CheckpointError, match="refine_radius: 2"):
         export_main([str(refined), "--to", "reference", str(tmp_path / "out.ckpt")])
 

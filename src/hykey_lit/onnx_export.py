@@ -21,7 +21,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from .checkpoints import CheckpointError, load_network
-from .models.base import DenseKeypointNet
+from .models.base import LEARNED, DenseKeypointNet
 from .models.dkd import detect_keypoints, sample_descriptors
 from .models.masking import CUBE_BANDS, intensity_mask
 
@@ -48,8 +48,8 @@ class ExportableDetector(nn.Module):
         maps = net.finish(*net.dense(x), valid)
         mode = net.keypoint_refinement()
         found = detect_keypoints(maps["scores"], self.top_k, net.radius, net.temperature,
-                                 subpixel="quadratic" if mode == "quadratic" else "soft-argmax")
-        if mode == "learned":  # as ``DenseKeypointNet.extract``: the refinement reads the input view and the scores
+                                 subpixel="quadratic" if mode.startswith("quadratic") else "soft-argmax")
+        if mode in LEARNED:  # as ``DenseKeypointNet.extract``: the refinement reads the input view and the scores
             maps["input"] = x[..., :h, :w]
             found.keypoints = net.refine(maps, found.keypoints)
         descriptors = sample_descriptors(maps["descriptors"], found.keypoints)

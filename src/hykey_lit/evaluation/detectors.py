@@ -167,8 +167,9 @@ def add_subpixel_option(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--subpixel", choices=KEYPOINT_REFINEMENTS, default="auto",
                         help="a checkpoint's sub-pixel placement of its keypoints at test time: auto (its learned "
-                             "refinement where it has one, else soft-argmax), soft-argmax (DKD's, the paper's), "
-                             "quadratic (the log score's parabola at each peak) or learned")
+                             "refinement from the quadratic vertex where it has one, else soft-argmax), soft-argmax "
+                             "(DKD's, the paper's), quadratic (the log score's parabola at each peak), learned (the "
+                             "refinement from the soft-argmax, as trained) or quadratic-learned")
 
 
 def make_detector(spec: str, top_k: int = 1024, device: str = "cpu",

@@ -12,8 +12,11 @@ from .dkd import detect_keypoints, sample_descriptors
 from .masking import CUBE_BANDS, intensity_mask
 
 # ``subpixel``: "auto" (the network's own), DKD's soft-argmax (the paper's), the log score's parabola at each peak
-# (``dkd.quadratic_offsets``), or the network's learned refinement (``models/refinement.py``)
-KEYPOINT_REFINEMENTS = ("auto", "soft-argmax", "quadratic", "learned")
+# (``dkd.quadratic_offsets``), the network's learned refinement (``models/refinement.py``) from the soft-argmax
+# (where it is trained from) or from the parabola's vertex ("quadratic-learned": what "auto" picks for a network
+# with a refinement, measured best, docs/decisions.md)
+KEYPOINT_REFINEMENTS = ("auto", "soft-argmax", "quadratic", "learned", "quadratic-learned")
+LEARNED = ("learned", "quadratic-learned")
 
 
 class DenseKeypointNet(nn.Module):
@@ -30,7 +33,7 @@ class DenseKeypointNet(nn.Module):
     pad_multiple = 1
     # the detection's sub-pixel refinement (``KEYPOINT_REFINEMENTS``): a test-time choice (``evaluate --subpixel``),
     # not a weight or a constructor argument, so every checkpoint loads under each; "auto": the network's learned
-    # refinement where it has one, else DKD's soft-argmax
+    # refinement from the quadratic vertex where it has one, else DKD's soft-argmax
     subpixel = "auto"
 
     @property
@@ -44,9 +47,9 @@ class DenseKeypointNet(nn.Module):
         if mode not in KEYPOINT_REFINEMENTS:
             raise ValueError(f"subpixel must be one of {KEYPOINT_REFINEMENTS}, got {mode!r}")
         if mode == "auto":
-            return "learned" if self.refinement is not None else "soft-argmax"
-        if mode == "learned" and self.refinement is None:
-            raise ValueError(f"subpixel 'learned': this {type(self).__name__} has no learned refinement "
+            return "quadratic-learned" if self.refinement is not None else "soft-argmax"
+        if mode in LEARNED and self.refinement is None:
+            raise ValueError(f"subpixel {mode!r}: this {type(self).__name__} has no learned refinement "
                              "(refine_radius 0); use soft-argmax or quadratic")
         return mode
 
@@ -119,8 +122,8 @@ class DenseKeypointNet(nn.Module):
         """``detect`` on already computed dense outputs."""
         mode = self.keypoint_refinement()
         found = detect_keypoints(outputs["scores"], top_k or self.top_k, self.radius, self.temperature,
-                                 subpixel="quadratic" if mode == "quadratic" else "soft-argmax")
-        if mode == "learned":  # the scores stay the peaks' (what ranked them)
+                                 subpixel="quadratic" if mode.startswith("quadratic") else "soft-argmax")
+        if mode in LEARNED:  # the scores stay the peaks' (what ranked them)
             found.keypoints = self.refine(outputs, found.keypoints)
         descriptors = sample_descriptors(outputs["descriptors"], found.keypoints)
         size = (int(outputs["scores"].shape[-2]), int(outputs["scores"].shape[-1]))
