@@ -1,4 +1,4 @@
-"""Small datasets written with the package's own writers."""
+"""Small datasets written with the package's own writers, and hand-made score maps."""
 
 from __future__ import annotations
 
@@ -6,9 +6,19 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from hykey_lit.data import CameraCalibration, SceneWriter, cube_to_raw_mosaic, write_calibration_folder, write_split
 from hykey_lit.synth.trajectories import look_at
+
+
+def gaussian_blobs(h: int, w: int, centres: np.ndarray, sigma: float) -> torch.Tensor:
+    """A (1, 1, h, w) map of Gaussian peaks of height 1 at ``centres`` (N, 2) (x, y), rendered in float64."""
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    out = np.zeros((h, w))
+    for cx, cy in centres:
+        out = np.maximum(out, np.exp(-((x - cx) ** 2 + (y - cy) ** 2) / (2 * sigma**2)))
+    return torch.from_numpy(out).float()[None, None]
 
 
 def look_at_pose(centre: np.ndarray, target: np.ndarray) -> np.ndarray:

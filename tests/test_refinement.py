@@ -9,20 +9,13 @@ import numpy as np
 import pytest
 import torch
 
+from helpers import gaussian_blobs
 from hykey_lit import HyKeyNet
 from hykey_lit.geometry import warp_points
 from hykey_lit.losses.context import LossContext
 from hykey_lit.losses.keypoints import KeypointSet
 from hykey_lit.losses.refinement import planar_refinement_loss
 from hykey_lit.models.refinement import KeypointRefinement
-
-
-def _blobs(h: int, w: int, centres: np.ndarray, sigma: float) -> torch.Tensor:
-    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
-    out = np.zeros((h, w))
-    for cx, cy in centres:
-        out = np.maximum(out, np.exp(-((x - cx) ** 2 + (y - cy) ** 2) / (2 * sigma**2)))
-    return torch.from_numpy(out).float()[None, None]
 
 
 def test_building_it_draws_nothing_from_the_global_random_state() -> None:
@@ -83,7 +76,7 @@ def test_the_plain_and_cpu_kernel_paths_refine_alike() -> None:
     assert torch.allclose(plain, kernels, atol=1e-4)
 
 
-def _train_on_blobs(refinement: KeypointRefinement, steps: int, seed: int = 0) -> None:
+def _train_ongaussian_blobs(refinement: KeypointRefinement, steps: int, seed: int = 0) -> None:
     """Blobs of random sub-pixel centres, keypoints up to 1 px off them: learn to put each on its centre."""
     rng = np.random.default_rng(seed)
     optimiser = torch.optim.Adam(refinement.parameters(), lr=3e-3)
@@ -91,7 +84,7 @@ def _train_on_blobs(refinement: KeypointRefinement, steps: int, seed: int = 0) -
     grid = np.stack(np.meshgrid(np.arange(8, 120, 14), np.arange(8, 88, 14)), -1).reshape(-1, 2).astype(float)
     for _ in range(steps):
         centres = grid + rng.uniform(-0.5, 0.5, grid.shape)
-        image = _blobs(96, 128, centres, rng.uniform(0.8, 1.6))
+        image = gaussian_blobs(96, 128, centres, rng.uniform(0.8, 1.6))
         start = torch.from_numpy(centres + rng.uniform(-1, 1, centres.shape)).float()[None]
         refined = start + refinement(torch.cat([image, image], 1), start)
         loss = (refined - torch.from_numpy(centres).float()[None]).norm(dim=-1).mean()
@@ -104,7 +97,7 @@ def _train_on_blobs(refinement: KeypointRefinement, steps: int, seed: int = 0) -
 def test_it_learns_to_place_a_keypoint_within_0_05_px_and_follows_a_sub_pixel_shift() -> None:
     torch.manual_seed(0)
     refinement = KeypointRefinement(2, radius=2, width=16, seed=0)
-    _train_on_blobs(refinement, 800)
+    _train_ongaussian_blobs(refinement, 800)
     rng = np.random.default_rng(99)
     grid = np.stack(np.meshgrid(np.arange(10, 110, 14), np.arange(10, 80, 14)), -1).reshape(-1, 2).astype(float)
     centres = grid + rng.uniform(-0.5, 0.5, grid.shape)
@@ -113,7 +106,7 @@ def test_it_learns_to_place_a_keypoint_within_0_05_px_and_follows_a_sub_pixel_sh
     with torch.no_grad():
         placed = []
         for offset in (np.zeros(2), shift):
-            image = _blobs(96, 128, centres + offset, 1.2)
+            image = gaussian_blobs(96, 128, centres + offset, 1.2)
             points = start + torch.from_numpy(offset).float()
             placed.append((points + refinement(torch.cat([image, image], 1), points))[0].double().numpy())
     error = np.linalg.norm(placed[0] - centres, axis=1)

@@ -9,22 +9,14 @@ import numpy as np
 import pytest
 import torch
 
+from helpers import gaussian_blobs
 from hykey_lit.models.dkd import detect_keypoints
-
-
-def _blobs(h: int, w: int, centres: np.ndarray, sigma: float) -> torch.Tensor:
-    """A score map of Gaussian peaks of height 1 at ``centres`` (N, 2) (x, y), rendered in float64."""
-    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
-    out = np.zeros((h, w))
-    for cx, cy in centres:
-        out = np.maximum(out, np.exp(-((x - cx) ** 2 + (y - cy) ** 2) / (2 * sigma**2)))
-    return torch.from_numpy(out).float()[None, None]
 
 
 @pytest.mark.parametrize("sigma", [0.7, 1.0, 1.5, 2.5])
 def test_a_peak_at_a_known_sub_pixel_position_comes_back_within_0_05_px(sigma: float) -> None:
     for dx, dy in ((0.0, 0.0), (0.1, -0.3), (0.25, 0.25), (-0.4, 0.15), (0.49, -0.49)):
-        scores = _blobs(31, 31, np.array([[15 + dx, 15 + dy]]), sigma)
+        scores = gaussian_blobs(31, 31, np.array([[15 + dx, 15 + dy]]), sigma)
         found = detect_keypoints(scores, 1, radius=2, temperature=0.1, subpixel="quadratic")
         error = float(torch.linalg.norm(found.keypoints[0, 0].double() - torch.tensor([15 + dx, 15 + dy])))
         assert error < 0.05, (sigma, dx, dy, error)
@@ -35,7 +27,7 @@ def test_the_soft_argmax_pulls_a_sharp_peak_towards_its_pixel() -> None:
     off for sigma 0.7 px, 0.18 px for 1 px (and 0.04 px for 1.5 px)."""
     errors = {}
     for sigma in (0.7, 1.0, 1.5):
-        scores = _blobs(31, 31, np.array([[15.3, 15.15]]), sigma)
+        scores = gaussian_blobs(31, 31, np.array([[15.3, 15.15]]), sigma)
         found = detect_keypoints(scores, 1, radius=2, temperature=0.1)
         errors[sigma] = float(torch.linalg.norm(found.keypoints[0, 0].double() - torch.tensor([15.3, 15.15])))
     assert errors[0.7] > 0.2 and errors[1.0] > 0.1 and errors[1.5] < 0.06, errors
@@ -47,8 +39,8 @@ def test_a_known_sub_pixel_shift_of_a_whole_map_moves_every_refined_keypoint_by_
     centres = grid + rng.uniform(-0.5, 0.5, grid.shape)  # well apart: 12 px for peaks of sigma 1.2
     shift = np.array([0.37, -0.21])
     for sigma in (0.8, 1.2):
-        a = detect_keypoints(_blobs(96, 128, centres, sigma), len(centres), subpixel="quadratic")
-        b = detect_keypoints(_blobs(96, 128, centres + shift, sigma), len(centres), subpixel="quadratic")
+        a = detect_keypoints(gaussian_blobs(96, 128, centres, sigma), len(centres), subpixel="quadratic")
+        b = detect_keypoints(gaussian_blobs(96, 128, centres + shift, sigma), len(centres), subpixel="quadratic")
         ka, kb = a.keypoints[0][a.valid[0]].double().numpy(), b.keypoints[0][b.valid[0]].double().numpy()
         assert len(ka) == len(kb) == len(centres)
         nearest = np.linalg.norm(ka[:, None] + shift - kb[None], axis=-1).argmin(1)
