@@ -31,6 +31,8 @@ def test_building_it_draws_nothing_from_the_global_random_state() -> None:
     assert refined.init_args["refine_radius"] == 2 and "refine_radius" not in plain.init_args
     with pytest.raises(ValueError, match="refine_radius must be a whole number"):
         HyKeyNet(refine_radius=-1)
+    with pytest.raises(ValueError, match="refine_width must be a whole number of channels >= 1, got 'abc'"):
+        HyKeyNet(refine_radius=2, refine_width="abc")
 
 
 def test_off_or_untrained_it_gives_the_detectors_keypoints_bit_for_bit() -> None:

@@ -114,6 +114,8 @@ class HyKeyNet(DenseKeypointNet):
         if isinstance(refine_radius, bool) or not isinstance(refine_radius, int) or refine_radius < 0:
             raise ValueError(f"refine_radius must be a whole number of px >= 0 (0: no refinement), got "
                              f"{refine_radius!r}")
+        if isinstance(refine_width, bool) or not isinstance(refine_width, int) or refine_width < 1:
+            raise ValueError(f"refine_width must be a whole number of channels >= 1, got {refine_width!r}")
         # the constructor arguments, so that a checkpoint can rebuild the network (``hykey_lit.training``)
         self.init_args = {"bands": bands, "channels": list(channels), "dim": dim, "units_per_stage": units_per_stage,
                           "radius": radius, "temperature": temperature, "top_k": top_k, "mask_min": mask_min,
