@@ -21,8 +21,8 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from .checkpoints import CheckpointError, load_network
-from .models.base import LEARNED, DenseKeypointNet
-from .models.dkd import detect_keypoints, sample_descriptors
+from .models.base import DenseKeypointNet
+from .models.dkd import sample_descriptors
 from .models.masking import CUBE_BANDS, intensity_mask
 
 OPSET = 18
@@ -46,12 +46,9 @@ class ExportableDetector(nn.Module):
         multiple = net.pad_multiple
         x = F.pad(x, (0, (multiple - w % multiple) % multiple, 0, (multiple - h % multiple) % multiple))
         maps = net.finish(*net.dense(x), valid)
-        mode = net.keypoint_refinement()
-        found = detect_keypoints(maps["scores"], self.top_k, net.radius, net.temperature,
-                                 subpixel="quadratic" if mode.startswith("quadratic") else "soft-argmax")
-        if mode in LEARNED:  # as ``DenseKeypointNet.extract``: the refinement reads the input view and the scores
+        if net.refinement is not None:  # what a learned refinement reads beside the scores (as ``HyKeyNet.forward``)
             maps["input"] = x[..., :h, :w]
-            found.keypoints = net.refine(maps, found.keypoints)
+        found = net.placed_keypoints(maps, self.top_k)
         descriptors = sample_descriptors(maps["descriptors"], found.keypoints)
         return maps["scores"], maps["descriptors"], found.keypoints, found.scores, descriptors, found.valid
 

@@ -8,7 +8,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ..features import Features
-from .dkd import detect_keypoints, sample_descriptors
+from .dkd import DetectedKeypoints, detect_keypoints, sample_descriptors
 from .masking import CUBE_BANDS, intensity_mask
 
 # ``subpixel``: "auto" (the network's own), DKD's soft-argmax (the paper's), the log score's parabola at each peak
@@ -118,13 +118,19 @@ class DenseKeypointNet(nn.Module):
         dropped)."""
         return self.extract(self(x), top_k)
 
-    def extract(self, outputs: dict[str, Tensor], top_k: int | None = None) -> list[Features]:
-        """``detect`` on already computed dense outputs."""
+    def placed_keypoints(self, outputs: dict[str, Tensor], top_k: int) -> DetectedKeypoints:
+        """DKD's top-k on the scores, placed as ``subpixel`` says (the one place of that choice: ``extract`` and the
+        ONNX graph call it); a learned refinement reads ``outputs["input"]``."""
         mode = self.keypoint_refinement()
-        found = detect_keypoints(outputs["scores"], top_k or self.top_k, self.radius, self.temperature,
+        found = detect_keypoints(outputs["scores"], top_k, self.radius, self.temperature,
                                  subpixel="quadratic" if mode.startswith("quadratic") else "soft-argmax")
         if mode in LEARNED:  # the scores stay the peaks' (what ranked them)
             found.keypoints = self.refine(outputs, found.keypoints)
+        return found
+
+    def extract(self, outputs: dict[str, Tensor], top_k: int | None = None) -> list[Features]:
+        """``detect`` on already computed dense outputs."""
+        found = self.placed_keypoints(outputs, top_k or self.top_k)
         descriptors = sample_descriptors(outputs["descriptors"], found.keypoints)
         size = (int(outputs["scores"].shape[-2]), int(outputs["scores"].shape[-1]))
         per_image = []
