@@ -97,8 +97,8 @@ class HyKeyObjective(nn.Module):
         each start moved by a uniform jitter of up to ``refine_jitter_px`` per axis: from a generator of its own,
         seeded by the global seed and the step, so that the detector's random draws (and a resumed run's) stay
         as they were."""
-        generator = torch.Generator().manual_seed(torch.initial_seed() % 2**62 + step)
         jitter = self.refine_jitter_px
+        generator = torch.Generator().manual_seed(torch.initial_seed() % 2**62 + step) if jitter > 0 else None
 
         def refined(i: int, kps: KeypointSet) -> Tensor:
             return refined_detections(network.refine, outputs[i], kps, jitter, generator)

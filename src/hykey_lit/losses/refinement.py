@@ -69,19 +69,18 @@ def epipolar_refinement_loss(ctx: LossContext, refined0: Tensor, refined2: Tenso
     assert ctx.epi_keypoints0 is not None and ctx.keypoints2 is not None
     fundamental = ctx.fundamental02.to(refined0.dtype)
     k0, k2 = refined0.shape[1], refined2.shape[1]
+    a, c = ctx.epi_keypoints0, ctx.keypoints2
     losses = []
     for n in range(refined0.shape[0]):
-        a, c = ctx.epi_keypoints0, ctx.keypoints2
         use0, use2 = a.valid[n, :k0], c.valid[n, :k2]
         pairs = match_mnn(a.descriptors[n, :k0][use0].detach(), c.descriptors[n, :k2][use2].detach())
         if not len(pairs):
             continue
-        p0 = refined0[n][use0][pairs[:, 0]].unsqueeze(0)
-        p2 = refined2[n][use2][pairs[:, 1]].unsqueeze(0)
+        i0, i2 = use0.nonzero()[pairs[:, 0], 0], use2.nonzero()[pairs[:, 1], 0]  # the pairs' indices in the sets
+        p0, p2 = refined0[n, i0].unsqueeze(0), refined2[n, i2].unsqueeze(0)
         with torch.no_grad():
-            before = sampson_distance(a.points[n, :k0][use0][pairs[:, 0]].unsqueeze(0).to(p0.dtype),
-                                      c.points[n, :k2][use2][pairs[:, 1]].unsqueeze(0).to(p0.dtype),
-                                      fundamental[n : n + 1])[0]
+            before = sampson_distance(a.points[n, i0].unsqueeze(0).to(p0.dtype),
+                                      c.points[n, i2].unsqueeze(0).to(p0.dtype), fundamental[n : n + 1])[0]
         keep = before < max_px
         if keep.any():
             d2 = sampson_distance(p0[:, keep], p2[:, keep], fundamental[n : n + 1], squared=True)[0]
